@@ -41,11 +41,11 @@ fn surge_front_matches_the_experiments() {
         "mass in != mass now + out: {balance}"
     );
 
-    let (a, g) = (1.0, 9.81);
+    let (a, g): (f64, f64) = (1.0, 9.81);
     let (_, rows) = common::read_csv(&out.path().join("front.csv"));
     let sim: Vec<(f64, f64)> = rows
         .iter()
-        .map(|r| (r[0] * (2.0 * g / a as f64).sqrt(), r[1] / a))
+        .map(|r| (r[0] * (2.0 * g / a).sqrt(), r[1] / a))
         .collect();
     let mut failures = Vec::new();
     for file in [

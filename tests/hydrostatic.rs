@@ -16,9 +16,9 @@ fn tank_at_rest_stays_hydrostatic() {
         "fluid leaked into the walls"
     );
 
-    let (rho0, g, depth, dx) = (1000.0, 9.81, 1.0, 0.05);
+    let (rho0, g, depth, dx): (f64, f64, f64, f64) = (1000.0, 9.81, 1.0, 0.05);
     let vmax = s["max_speed_final_m_s"].as_f64().unwrap();
-    let limit = 0.01 * (g * depth as f64).sqrt();
+    let limit = 0.01 * (g * depth).sqrt();
     eprintln!("largest speed after 20,000 steps: {vmax:.3e} m/s (limit {limit:.3e})");
     assert!(
         vmax < limit,

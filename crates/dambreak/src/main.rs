@@ -1,9 +1,12 @@
 //! `dambreak`: a thin command line over the `dambreak-sph` solver and the
 //! `dambreak-io` case files and outputs.
 
+mod check;
 mod front;
 mod run;
 mod scene;
+mod terrain_cmd;
+mod terrain_scene;
 
 use clap::{Parser, Subcommand};
 use dambreak_io::case::Case;
@@ -46,6 +49,28 @@ enum Command {
         #[arg(long)]
         overwrite: bool,
     },
+    /// Load a case and print what it would run (particles, volumes, dt,
+    /// memory and time estimates) as JSON, without running it.
+    Check {
+        /// The case file (RON).
+        case: PathBuf,
+        /// Override a case field (repeatable), as for `run`.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
+    /// Turn a DEM into boundary particles and print a summary of it.
+    Terrain(terrain_cmd::TerrainArgs),
+}
+
+/// Reads a case, applies `--set` overrides and checks it; prints the error.
+fn load_case(case: &std::path::Path, set: &[String]) -> Result<Case, ExitCode> {
+    Case::from_file(case)
+        .and_then(|c| dambreak_io::overrides::apply(&c, set))
+        .and_then(|c| c.validate(case).map(|_| c))
+        .map_err(|e| {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        })
 }
 
 fn main() -> ExitCode {
@@ -82,18 +107,13 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             }
-            let parsed = Case::from_file(&case)
-                .and_then(|c| dambreak_io::overrides::apply(&c, &set))
-                .and_then(|c| c.validate(&case).map(|_| c));
-            let parsed = match parsed {
+            let parsed = match load_case(&case, &set) {
                 Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
+                Err(code) => return code,
             };
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&parsed.name));
             let opts = run::RunOptions {
+                case_file: case.clone(),
                 out,
                 until,
                 quiet,
@@ -111,5 +131,28 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Check { case, set } => {
+            let parsed = match load_case(&case, &set) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            match check::run(&parsed, &case) {
+                Ok(json) => {
+                    println!("{json}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {}: {e}", case.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Terrain(args) => match terrain_cmd::run(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err((code, e)) => {
+                eprintln!("error: {e}");
+                ExitCode::from(code)
+            }
+        },
     }
 }

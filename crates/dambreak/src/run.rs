@@ -6,7 +6,7 @@ use crate::scene;
 use dambreak_io::atomic::{OutputError, write_text};
 use dambreak_io::case::{Case, Format};
 use dambreak_io::frames::{self, Frame, FrameIndex};
-use dambreak_sph::{FluidParticles, Simulation, SphError};
+use dambreak_sph::{FluidParticles, Simulation, SphError, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -14,6 +14,8 @@ use std::time::Instant;
 
 /// Options of one run from the command line.
 pub struct RunOptions {
+    /// The case file (locates the data bundle).
+    pub case_file: PathBuf,
     pub out: PathBuf,
     pub until: Option<f64>,
     pub quiet: bool,
@@ -71,12 +73,28 @@ struct Summary<'a> {
     mass_initial_kg: f64,
     mass_final_kg: f64,
     mass_outflow_kg: f64,
+    mass_sink_kg: f64,
+    /// (now + outflow + sink - initial) / initial.
     mass_balance_relative_error: f64,
     particles_outflow: u64,
+    particles_sink: u64,
     particles_inside_walls_max: usize,
     max_speed_final_m_s: f64,
     frames: usize,
     front_final_m: Option<f64>,
+    /// Peak resident memory of the process [bytes] (Linux; null elsewhere).
+    peak_rss_bytes: Option<u64>,
+    /// Map coordinates = solver coordinates + this; frames are written in map coordinates.
+    local_origin: [f64; 3],
+    terrain: Option<crate::terrain_scene::TerrainReport>,
+}
+
+/// VmHWM from /proc/self/status.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// Refuses to mix two runs in one directory unless `overwrite`.
@@ -114,19 +132,27 @@ fn prepare_output_dir(out: &Path, overwrite: bool) -> Result<(), RunError> {
     })
 }
 
+/// Positions in map coordinates.
+fn on_map(pos: &[Vec3], offset: &Vec3) -> Vec<Vec3> {
+    pos.iter().map(|p| p + offset).collect()
+}
+
+#[allow(clippy::too_many_arguments)]
 fn write_frame(
     dir: &Path,
     n: usize,
     time: f64,
     fluid: &FluidParticles,
     pressure: &[f64],
+    offset: &Vec3,
     formats: &[Format],
     index: &mut FrameIndex,
 ) -> Result<(), OutputError> {
+    let pos = on_map(&fluid.pos, offset);
     let frame = Frame {
         time,
         id: &fluid.id,
-        pos: &fluid.pos,
+        pos: &pos,
         vel: &fluid.vel,
         rho: &fluid.rho,
         pressure,
@@ -147,9 +173,20 @@ fn write_frame(
 
 pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let started = Instant::now();
-    let built = scene::build(case).map_err(RunError::Input)?;
-    let (spacing, drop_height, front_origin) =
-        (built.spacing, built.drop_height, built.front_origin_x);
+    let built = scene::build(case, &opts.case_file).map_err(RunError::Input)?;
+    let (spacing, drop_height, front_origin, offset) = (
+        built.spacing,
+        built.drop_height,
+        built.front_origin_x,
+        built.offset,
+    );
+    let terrain_report = built.terrain.clone();
+    for w in terrain_report.iter().flat_map(|t| t.warnings()) {
+        tracing::warn!("{w}");
+        if !opts.quiet {
+            eprintln!("warning: {w}");
+        }
+    }
     let fluid_particles = built.fluid.len();
     let boundary_particles = built.boundary.len();
     let mut sim = Simulation::new(
@@ -160,6 +197,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         Some(built.solid),
     )
     .map_err(|e| RunError::Input(e.to_string()))?;
+    if let Some(sink) = built.sink {
+        sim.set_sink(sink);
+    }
     prepare_output_dir(&opts.out, opts.overwrite)?;
     let frames_dir = opts.out.join("frames");
     let end = opts.until.unwrap_or(case.run.end_time_s);
@@ -172,7 +212,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     if case.output.boundary {
         frames::write_boundary_vtu(
             &frames_dir.join("boundary.vtu"),
-            &sim.boundary().pos,
+            &on_map(&sim.boundary().pos, &offset),
             &sim.boundary().rho,
         )?;
     }
@@ -219,6 +259,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                 t,
                 sim.fluid(),
                 &sim.fluid_pressure(),
+                &offset,
                 &case.output.format,
                 &mut index,
             )?;
@@ -244,6 +285,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                     sim.time(),
                     sim.fluid(),
                     &sim.fluid_pressure(),
+                    &offset,
                     &case.output.format,
                     &mut index,
                 )?;
@@ -253,10 +295,11 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                         .iter()
                         .map(|&r| sim.params().eos.pressure(r))
                         .collect();
+                    let pos = on_map(&f.pos, &offset);
                     let frame = Frame {
                         time: sim.time(),
                         id: &f.id,
-                        pos: &f.pos,
+                        pos: &pos,
                         vel: &f.vel,
                         rho: &f.rho,
                         pressure: &p,
@@ -290,7 +333,12 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     }
     output_time += o.elapsed();
     let st = sim.stage_times();
-    let (m0, m1, mout) = (sim.mass_initial(), sim.mass_now(), sim.mass_outflow());
+    let (m0, m1, mout, msink) = (
+        sim.mass_initial(),
+        sim.mass_now(),
+        sim.mass_outflow(),
+        sim.mass_sink(),
+    );
     let summary = Summary {
         case: &case.name,
         description: &case.description,
@@ -324,12 +372,17 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         mass_initial_kg: m0,
         mass_final_kg: m1,
         mass_outflow_kg: mout,
-        mass_balance_relative_error: (m1 + mout - m0) / m0,
+        mass_sink_kg: msink,
+        mass_balance_relative_error: (m1 + mout + msink - m0) / m0,
         particles_outflow: sim.particles_outflow(),
+        particles_sink: sim.particles_sink(),
         particles_inside_walls_max: inside_walls_max,
         max_speed_final_m_s: sim.max_speed(),
         frames: frame_no,
         front_final_m: front.as_ref().and_then(|f| f.samples.last().map(|s| s.1)),
+        peak_rss_bytes: peak_rss_bytes(),
+        local_origin: [offset.x, offset.y, offset.z],
+        terrain: terrain_report,
     };
     let json = serde_json::to_string_pretty(&summary).expect("the summary serialises");
     write_text(&opts.out.join("summary.json"), &(json + "\n"))?;
@@ -342,7 +395,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     );
     if !opts.quiet {
         eprintln!(
-            "{}: {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s, {:.3e} interactions/s, {} fluid + {} boundary particles); mass in {:.6e} = now {:.6e} + out {:.6e} kg; outputs in {}",
+            "{}: {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s, {:.3e} interactions/s, {} fluid + {} boundary particles); mass in {:.6e} = now {:.6e} + out {:.6e} + sink {:.6e} kg; outputs in {}",
             case.name,
             sim.steps(),
             sim.time(),
@@ -354,6 +407,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             m0,
             m1,
             mout,
+            msink,
             opts.out.display()
         );
     }

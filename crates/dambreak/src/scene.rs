@@ -1,9 +1,12 @@
 //! Turns a case's scene into particle sets and solver parameters.
 
+use crate::terrain_scene::{self, TerrainReport};
 use dambreak_io::case::{Case, Scene, SoundSpeed, Tank, Triple};
 use dambreak_sph::{
-    BoundaryParticles, Domain, FluidParticles, SchemeParams, Solid, Tait, TankWalls, Vec3, setup,
+    BoundaryParticles, Domain, FluidParticles, SchemeParams, Sink, Solid, Tait, TankWalls, Vec3,
+    setup,
 };
+use std::path::Path;
 use std::sync::Arc;
 
 /// Everything the solver needs to start, plus what the outputs report.
@@ -16,17 +19,63 @@ pub struct Built {
     pub spacing: f64,
     /// Drop height used for the speed of sound (when estimated) [m].
     pub drop_height: f64,
-    /// Where the front probe's distance starts (the back wall) [m].
+    /// Where the front probe's distance starts (the back wall, the dam) [m, solver frame].
     pub front_origin_x: f64,
+    /// Fluid entering it is removed and counted (the sea as a sink).
+    pub sink: Option<Arc<dyn Sink>>,
+    /// Map coordinates = solver coordinates + offset (outputs add it back).
+    pub offset: Vec3,
+    /// What a terrain scene built (DEM, volumes, timings).
+    pub terrain: Option<TerrainReport>,
 }
 
 fn v(t: Triple) -> Vec3 {
     Vec3::new(t.0, t.1, t.2)
 }
 
-pub fn build(case: &Case) -> Result<Built, String> {
+/// `case_file` locates the data bundle for scenes that read files.
+pub fn build(case: &Case, case_file: &Path) -> Result<Built, String> {
     match &case.scene {
         Scene::Tank(tank) => build_tank(case, tank),
+        Scene::Terrain(t) => terrain_scene::build(case, t, case_file),
+    }
+}
+
+/// c_s from the case: eq. (6), c_s = 10 V, with V = sqrt(2 g H) unless given.
+pub fn sound_speed(case: &Case, drop_height: f64) -> Result<f64, String> {
+    let g = v(case.gravity_m_s2).norm();
+    let free_fall = |height: f64| {
+        if g > 0.0 {
+            Ok(Tait::sound_speed_for_velocity(
+                Tait::velocity_for_drop_height(g, height),
+            ))
+        } else {
+            Err("fluid.sound_speed = auto needs gravity to estimate V; give `value(c)` or `velocity(V)`".to_string())
+        }
+    };
+    match case.fluid.sound_speed {
+        SoundSpeed::Auto => free_fall(drop_height),
+        SoundSpeed::DropHeight(height) => free_fall(height),
+        SoundSpeed::Velocity(vel) => Ok(Tait::sound_speed_for_velocity(vel)),
+        SoundSpeed::Value(c) => Ok(c),
+    }
+}
+
+/// The solver parameters of a case at particle spacing `dx`.
+pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
+    let eos = Tait::new(case.fluid.density_kg_m3, sound_speed, case.fluid.gamma);
+    SchemeParams {
+        kernel: case.scheme.kernel,
+        h: case.scheme.h_over_dx * dx,
+        eos,
+        viscosity: case.fluid.viscosity_pa_s,
+        artificial_viscosity: case.artificial_viscosity(),
+        xi: case.scheme.xi,
+        eta2_over_h2: case.scheme.eta2_over_h2,
+        gravity: v(case.gravity_m_s2),
+        density_diffusion: case.density_diffusion(),
+        time_step: case.time_step,
+        density_band: case.scheme.density_band,
     }
 }
 
@@ -42,35 +91,8 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         .map(|b| b.max.2)
         .fold(f64::NEG_INFINITY, f64::max);
     let drop_height = water_top - inner_min.z;
-    let free_fall = |height: f64| {
-        if g > 0.0 {
-            Ok(Tait::sound_speed_for_velocity(
-                Tait::velocity_for_drop_height(g, height),
-            ))
-        } else {
-            Err("fluid.sound_speed = auto needs gravity to estimate V; give `value(c)` or `velocity(V)`".to_string())
-        }
-    };
-    let sound_speed = match case.fluid.sound_speed {
-        SoundSpeed::Auto => free_fall(drop_height)?,
-        SoundSpeed::DropHeight(height) => free_fall(height)?,
-        SoundSpeed::Velocity(vel) => Tait::sound_speed_for_velocity(vel),
-        SoundSpeed::Value(c) => c,
-    };
-    let eos = Tait::new(case.fluid.density_kg_m3, sound_speed, case.fluid.gamma);
-    let params = SchemeParams {
-        kernel: case.scheme.kernel,
-        h,
-        eos,
-        viscosity: case.fluid.viscosity_pa_s,
-        artificial_viscosity: case.artificial_viscosity(),
-        xi: case.scheme.xi,
-        eta2_over_h2: case.scheme.eta2_over_h2,
-        gravity,
-        density_diffusion: case.density_diffusion(),
-        time_step: case.time_step,
-        density_band: case.scheme.density_band,
-    };
+    let params = scheme_params(case, dx, sound_speed(case, drop_height)?);
+    let eos = params.eos;
 
     let mut fluid = FluidParticles::default();
     for block in &tank.water {
@@ -114,5 +136,8 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         spacing: dx,
         drop_height,
         front_origin_x: inner_min.x,
+        sink: None,
+        offset: Vec3::zeros(),
+        terrain: None,
     })
 }

@@ -156,6 +156,139 @@ impl Default for Scheme {
 pub enum Scene {
     /// An open-topped rectangular tank with blocks of water at rest.
     Tank(Tank),
+    /// Water over a DEM: a reservoir behind a dam line, the sea, or a depth raster.
+    Terrain(Box<Terrain>),
+}
+
+/// A flood over terrain. Paths are relative to the data root
+/// (`DAMBREAK_DATA`, else `../shared/data` beside the checkout) unless absolute.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Terrain {
+    /// Where the elevations come from.
+    pub dem: DemSource,
+    /// Fluid particle spacing dx [m] (the seed: 10 m coarse, 5 m fine).
+    pub spacing_m: f64,
+    /// Boundary particle spacing [m]. Default: `spacing_m`.
+    #[serde(default)]
+    pub boundary_spacing_m: Option<f64>,
+    /// Terrain thickness in boundary spacings. Default: ceil(2h / dx).
+    #[serde(default)]
+    pub boundary_layers: Option<usize>,
+    /// What the edge of valid data is. Default `wall(20.0)`.
+    #[serde(default)]
+    pub edges: Edges,
+    /// A reservoir filled to a level behind a dam line, removed at t = 0.
+    #[serde(default)]
+    pub reservoir: Option<Reservoir>,
+    /// The sea, as particles or as a sink.
+    #[serde(default)]
+    pub sea: Option<Sea>,
+    /// Water from a depth raster on the DEM's grid (instead of a reservoir level).
+    #[serde(default)]
+    pub initial_depth: Option<InitialDepth>,
+    /// How far above the highest water the domain reaches [m]; fluid above
+    /// is removed as outflow. Default: the drop height.
+    #[serde(default)]
+    pub headroom_m: Option<f64>,
+}
+
+/// The elevation model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DemSource {
+    /// A raster file (GeoTIFF or ESRI ASCII; any GDAL format with the `gdal` feature).
+    File(DemFile),
+    /// The demonstration valley the terrain crate generates (`valley(())` for the default).
+    Valley(dambreak_terrain::synthetic::Valley),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemFile {
+    /// Path, relative to the data root unless absolute.
+    pub path: String,
+    /// Keep the cells whose centres lie in (xmin, ymin, xmax, ymax), DEM coordinates.
+    #[serde(default)]
+    pub crop: Option<(f64, f64, f64, f64)>,
+    /// Resample (bilinear) to square cells of this size [m] after cropping.
+    #[serde(default)]
+    pub resample_m: Option<f64>,
+    /// Reproject into this EPSG code first (needs the `gdal` feature; a
+    /// geographic DEM goes to its UTM zone without it being named).
+    #[serde(default)]
+    pub reproject_epsg: Option<u32>,
+}
+
+/// What the edge of valid data (NoData, or the raster's border) is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Edges {
+    /// A vertical wall this high above the neighbouring terrain [m].
+    Wall(f64),
+    /// Open: fluid flows off the edge and leaves the domain (counted as outflow).
+    Open,
+}
+
+impl Default for Edges {
+    fn default() -> Self {
+        Edges::Wall(20.0)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reservoir {
+    /// Water level [m, DEM elevations].
+    pub level_m: f64,
+    /// A point (x, y) in the reservoir; the fill spreads from it.
+    pub seed: (f64, f64),
+    /// The dam: a polyline across the valley, (x, y) vertices. The water
+    /// stays on the seed's side of it.
+    pub dam_line: Vec<(f64, f64)>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sea {
+    /// Sea level [m]. Default 0.
+    #[serde(default)]
+    pub level_m: f64,
+    /// A point in the sea; default: every border cell below sea level.
+    #[serde(default)]
+    pub seed: Option<(f64, f64)>,
+    /// `sink` (fluid reaching the sea is removed and counted) or `particles`
+    /// (the seed's choice: the sea is simulated). Default `sink`.
+    #[serde(default)]
+    pub mode: SeaMode,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeaMode {
+    #[default]
+    Sink,
+    Particles,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialDepth {
+    /// Depth raster on the DEM's grid, relative to the data root unless absolute.
+    pub path: String,
+    /// Only water connected to this point (default: all of it).
+    #[serde(default)]
+    pub seed: Option<(f64, f64)>,
+    /// Do not connect across this polyline (for example the dam).
+    #[serde(default)]
+    pub dam_line: Option<Vec<(f64, f64)>>,
+    /// Cells with less water than this are dry [m]. Default 0.01.
+    #[serde(default = "default_min_depth")]
+    pub min_depth_m: f64,
+}
+
+fn default_min_depth() -> f64 {
+    0.01
 }
 
 /// An open-topped rectangular tank.
@@ -409,6 +542,7 @@ impl Case {
         }
         match &self.scene {
             Scene::Tank(tank) => tank.validate(file),
+            Scene::Terrain(t) => t.validate(file),
         }
     }
 
@@ -426,6 +560,134 @@ impl Case {
             Some(_) => None,
             None => self.preset.density_diffusion(),
         }
+    }
+}
+
+impl Terrain {
+    fn validate(&self, file: &Path) -> Result<(), CaseError> {
+        let bad = |field: &str, value: String, expected: &str| {
+            Err(CaseError::Invalid {
+                file: file.into(),
+                field: format!("scene.{field}"),
+                value,
+                expected: expected.into(),
+            })
+        };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                bad(field, v.to_string(), "a finite number > 0")
+            }
+        };
+        let finite = |field: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                bad(field, v.to_string(), "a finite number")
+            }
+        };
+        positive("spacing_m", self.spacing_m)?;
+        if let Some(b) = self.boundary_spacing_m {
+            positive("boundary_spacing_m", b)?;
+        }
+        if let Some(n) = self.boundary_layers {
+            if !(1..=16).contains(&n) {
+                return bad("boundary_layers", n.to_string(), "1..=16");
+            }
+        }
+        if let Edges::Wall(h) = self.edges {
+            if !(h.is_finite() && h >= 0.0) {
+                return bad("edges", format!("wall({h})"), "a wall height >= 0 m");
+            }
+        }
+        if let Some(h) = self.headroom_m {
+            if !(h.is_finite() && h >= 0.0) {
+                return bad("headroom_m", h.to_string(), "a finite number >= 0");
+            }
+        }
+        match &self.dem {
+            DemSource::File(f) => {
+                if f.path.trim().is_empty() {
+                    return bad("dem.path", "\"\"".into(), "a path to a DEM file");
+                }
+                if let Some((x0, y0, x1, y1)) = f.crop {
+                    if !([x0, y0, x1, y1].iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1) {
+                        return bad(
+                            "dem.crop",
+                            format!("({x0}, {y0}, {x1}, {y1})"),
+                            "(xmin, ymin, xmax, ymax) with xmin < xmax and ymin < ymax",
+                        );
+                    }
+                }
+                if let Some(r) = f.resample_m {
+                    positive("dem.resample_m", r)?;
+                }
+            }
+            DemSource::Valley(v) => {
+                if let Err(e) = dambreak_terrain::synthetic::validate_valley(v) {
+                    return bad("dem.valley", e, "valid valley parameters");
+                }
+            }
+        }
+        let points = |field: &str, pts: &[(f64, f64)]| {
+            if pts.len() < 2 || !pts.iter().all(|p| p.0.is_finite() && p.1.is_finite()) {
+                bad(
+                    field,
+                    format!("{pts:?}"),
+                    "at least two finite (x, y) vertices",
+                )
+            } else {
+                Ok(())
+            }
+        };
+        if let Some(r) = &self.reservoir {
+            finite("reservoir.level_m", r.level_m)?;
+            finite("reservoir.seed.x", r.seed.0)?;
+            finite("reservoir.seed.y", r.seed.1)?;
+            points("reservoir.dam_line", &r.dam_line)?;
+        }
+        if let Some(sea) = &self.sea {
+            finite("sea.level_m", sea.level_m)?;
+        }
+        if let Some(d) = &self.initial_depth {
+            if d.path.trim().is_empty() {
+                return bad(
+                    "initial_depth.path",
+                    "\"\"".into(),
+                    "a path to a depth raster",
+                );
+            }
+            if let Some(line) = &d.dam_line {
+                points("initial_depth.dam_line", line)?;
+            }
+            if !(d.min_depth_m.is_finite() && d.min_depth_m >= 0.0) {
+                return bad(
+                    "initial_depth.min_depth_m",
+                    d.min_depth_m.to_string(),
+                    "a finite number >= 0",
+                );
+            }
+            if self.reservoir.is_some() {
+                return bad(
+                    "initial_depth",
+                    format!("{:?}", d.path),
+                    "either a reservoir or an initial depth raster, not both",
+                );
+            }
+        }
+        let sea_particles = self
+            .sea
+            .as_ref()
+            .is_some_and(|s| s.mode == SeaMode::Particles);
+        if self.reservoir.is_none() && self.initial_depth.is_none() && !sea_particles {
+            return bad(
+                "reservoir",
+                "None".into(),
+                "some water: a reservoir, an initial_depth raster, or a sea of particles",
+            );
+        }
+        Ok(())
     }
 }
 

@@ -84,6 +84,53 @@ pub fn write_boundary_vtu(path: &Path, pos: &[Vec3], rho: &[f64]) -> Result<(), 
     )
 }
 
+/// Terrain boundary particles as built by `dambreak terrain` (map coordinates).
+pub struct TerrainPoints<'a> {
+    pub pos: &'a [Vec3],
+    pub normal: &'a [Vec3],
+    pub area: &'a [f64],
+    /// Layer below the surface (0 on it); walls: columns from the data.
+    pub layer: &'a [u16],
+    pub wall: &'a [bool],
+}
+
+/// Writes terrain particles as `.vtu` with normal, area, layer and wall (0/1).
+pub fn write_terrain_vtu(path: &Path, t: &TerrainPoints) -> Result<(), OutputError> {
+    let normal: Vec<f64> = t.normal.iter().flat_map(|n| [n.x, n.y, n.z]).collect();
+    let data = vec![
+        Attribute::normals("normal").with_data(normal),
+        Attribute::scalars("area", 1).with_data(t.area.to_vec()),
+        Attribute::scalars("layer", 1)
+            .with_data(t.layer.iter().map(|&l| l as u32).collect::<Vec<u32>>()),
+        Attribute::scalars("wall", 1)
+            .with_data(t.wall.iter().map(|&w| w as u8).collect::<Vec<u8>>()),
+    ];
+    write_vtk(
+        path,
+        vertex_grid(t.pos, data, "dambreak terrain boundary particles".into()),
+    )
+}
+
+/// Writes terrain particles as CSV with the header `x,y,z,nx,ny,nz,area`.
+pub fn write_terrain_csv(path: &Path, t: &TerrainPoints) -> Result<(), OutputError> {
+    write_atomic(path, |w| {
+        let io = OutputError::io(path);
+        let mut body = || -> std::io::Result<()> {
+            writeln!(w, "x,y,z,nx,ny,nz,area")?;
+            for i in 0..t.pos.len() {
+                let (p, n) = (t.pos[i], t.normal[i]);
+                writeln!(
+                    w,
+                    "{},{},{},{},{},{},{}",
+                    p.x, p.y, p.z, n.x, n.y, n.z, t.area[i]
+                )?;
+            }
+            Ok(())
+        };
+        body().map_err(io)
+    })
+}
+
 /// Writes a fluid frame as CSV with the header `x,y,z,vx,vy,vz,rho,p`.
 pub fn write_csv(path: &Path, f: &Frame) -> Result<(), OutputError> {
     write_atomic(path, |w| {

@@ -49,6 +49,26 @@ fn parse_literal(text: &str) -> Result<Json, String> {
             _ => Json::String(text.into()),
         });
     }
+    // A list of bare identifiers (`[vtu, csv]`): RON's untyped value would
+    // lose the names, so read it as a list of unit variants here.
+    if let Some(inner) = text.strip_prefix('[').and_then(|t| t.strip_suffix(']')) {
+        let items: Vec<&str> = inner
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .collect();
+        let bare = |s: &&str| {
+            s.chars().all(|c| c.is_alphanumeric() || c == '_')
+                && !s.starts_with(|c: char| c.is_ascii_digit())
+        };
+        if !items.is_empty() && items.iter().all(bare) {
+            return items
+                .into_iter()
+                .map(parse_literal)
+                .collect::<Result<Vec<_>, _>>()
+                .map(Json::Array);
+        }
+    }
     let value: ron::Value =
         ron::from_str(text).map_err(|e| format!("`{text}` is not a RON value: {}", e.code))?;
     ron_to_json(value)

@@ -77,6 +77,66 @@ pub fn max_relative_error(
     worst.map(|(e, x, _)| (e, x, n))
 }
 
+/// Finds the data bundle for a case file: `$DAMBREAK_DATA`, else
+/// `../shared/data` beside the checkout that holds the case (found by
+/// walking up from the case file), else beside the current directory.
+/// The error says where it looked and how to point at it.
+pub fn find_data_root(case_file: &Path) -> Result<PathBuf, String> {
+    if let Some(d) = std::env::var_os("DAMBREAK_DATA") {
+        let d = PathBuf::from(d);
+        return if d.is_dir() {
+            Ok(d)
+        } else {
+            Err(format!(
+                "DAMBREAK_DATA = {} is not a directory: point it at the reference data bundle",
+                d.display()
+            ))
+        };
+    }
+    let mut tried = Vec::new();
+    let start = std::fs::canonicalize(case_file)
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf));
+    let cwd = std::env::current_dir().ok();
+    for base in start
+        .iter()
+        .flat_map(|p| p.ancestors())
+        .chain(cwd.iter().map(|p| p.as_path()))
+    {
+        let candidate = base.join("../shared/data");
+        if candidate.is_dir() {
+            return Ok(candidate);
+        }
+        tried.push(candidate.display().to_string());
+        if tried.len() > 12 {
+            break;
+        }
+    }
+    Err(format!(
+        "the reference data bundle was not found (looked for ../shared/data beside the checkout: {}); set DAMBREAK_DATA to the folder that holds dem/ and observations/",
+        tried.first().cloned().unwrap_or_default()
+    ))
+}
+
+/// A case's data path: absolute paths as they are, others under the data root.
+pub fn resolve_data_path(path: &str, case_file: &Path) -> Result<PathBuf, String> {
+    let p = Path::new(path);
+    if p.is_absolute() {
+        return Ok(p.to_path_buf());
+    }
+    let root = find_data_root(case_file).map_err(|e| format!("{path}: {e}"))?;
+    let full = root.join(p);
+    if full.exists() {
+        Ok(full)
+    } else {
+        Err(format!(
+            "{path}: not found in the data bundle at {} (looked for {}); set DAMBREAK_DATA if the bundle is elsewhere",
+            root.display(),
+            full.display()
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

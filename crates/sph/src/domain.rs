@@ -17,6 +17,12 @@ impl Domain {
     }
 }
 
+/// Where fluid is absorbed instead of simulated (the sea, say): a particle
+/// inside is removed and its mass counted apart from the outflow.
+pub trait Sink: Send + Sync {
+    fn absorbs(&self, p: &Vec3) -> bool;
+}
+
 /// The volume occupied by walls or ground. A fluid particle inside it has
 /// leaked through the boundary: the solver counts such particles.
 pub trait Solid: Send + Sync {

@@ -48,7 +48,7 @@ pub mod setup;
 pub mod simulation;
 pub mod time_step;
 
-pub use domain::{Domain, Solid, TankWalls};
+pub use domain::{Domain, Sink, Solid, TankWalls};
 pub use equation_of_state::Tait;
 pub use error::SphError;
 pub use kernel::KernelKind;

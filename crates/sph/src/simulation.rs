@@ -5,7 +5,7 @@
 //!
 //! 1. `time_step`: dt from the current state (acoustic, force, viscous criteria);
 //! 2. `integrate` (first half): v += dt/2 a, rho += dt/2 drho/dt; x += dt v;
-//! 3. `outflow`: fluid that left the domain is removed, its mass counted;
+//! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `density_rate`: continuity (eq. 3) + optional density diffusion, at the
 //!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5);
@@ -16,7 +16,7 @@
 
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
-use crate::domain::{Domain, Solid};
+use crate::domain::{Domain, Sink, Solid};
 use crate::error::SphError;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
@@ -53,7 +53,7 @@ pub struct StepReport {
     pub limiter: Limiter,
     /// Pairs within the support evaluated in the force loop.
     pub interactions: u64,
-    /// Fluid particles removed this step (left the domain).
+    /// Fluid particles removed this step (left the domain or entered a sink).
     pub removed: usize,
 }
 
@@ -74,6 +74,8 @@ struct Checkpoint {
     time: f64,
     mass_outflow: f64,
     particles_outflow: u64,
+    mass_sink: f64,
+    particles_sink: u64,
 }
 
 /// A running simulation: particles, their rates and the neighbour grid.
@@ -83,6 +85,7 @@ pub struct Simulation {
     boundary: BoundaryParticles,
     domain: Domain,
     solid: Option<Arc<dyn Solid>>,
+    sink: Option<Arc<dyn Sink>>,
     grid: NeighbourGrid,
     rates: Rates,
     // Predicted state the rates are evaluated at, and P / rho^2 there.
@@ -96,6 +99,8 @@ pub struct Simulation {
     mass_initial: f64,
     mass_outflow: f64,
     particles_outflow: u64,
+    mass_sink: f64,
+    particles_sink: u64,
     interactions: u64,
     times: StageTimes,
     failed: Option<FluidParticles>,
@@ -140,6 +145,7 @@ impl Simulation {
             boundary,
             domain,
             solid,
+            sink: None,
             grid,
             vel_pred: Vec::new(),
             rho_pred: Vec::new(),
@@ -151,6 +157,8 @@ impl Simulation {
             mass_initial,
             mass_outflow: 0.0,
             particles_outflow: 0,
+            mass_sink: 0.0,
+            particles_sink: 0,
             interactions: 0,
             times: StageTimes::default(),
             failed: None,
@@ -171,6 +179,8 @@ impl Simulation {
             time: self.time,
             mass_outflow: self.mass_outflow,
             particles_outflow: self.particles_outflow,
+            mass_sink: self.mass_sink,
+            particles_sink: self.particles_sink,
         };
         let t = Instant::now();
         let (mut dt, mut limiter) = self.time_step();
@@ -229,6 +239,8 @@ impl Simulation {
             self.time = backup.time;
             self.mass_outflow = backup.mass_outflow;
             self.particles_outflow = backup.particles_outflow;
+            self.mass_sink = backup.mass_sink;
+            self.particles_sink = backup.particles_sink;
             self.steps -= 1;
             // The restored fluid is already in cell order: this re-sort is the
             // identity and only rebuilds the grid for it.
@@ -290,24 +302,40 @@ impl Simulation {
             .for_each(|(x, v)| *x += v * dt);
     }
 
-    /// Removes fluid outside the domain; returns how many left.
+    /// Removes fluid outside the domain or inside the sink; returns how many.
     fn remove_outflow(&mut self) -> usize {
-        let keep: Vec<bool> = self
+        // 0: stays, 1: left the domain, 2: absorbed by the sink.
+        let fate: Vec<u8> = self
             .fluid
             .pos
             .par_iter()
-            .map(|p| self.domain.contains(p))
+            .map(|p| {
+                if !self.domain.contains(p) {
+                    1
+                } else if self.sink.as_ref().is_some_and(|s| s.absorbs(p)) {
+                    2
+                } else {
+                    0
+                }
+            })
             .collect();
-        let removed = keep.iter().filter(|k| !**k).count();
+        let removed = fate.iter().filter(|f| **f != 0).count();
         if removed > 0 {
             // Summed in index order: deterministic.
-            self.mass_outflow += keep
-                .iter()
-                .zip(&self.fluid.mass)
-                .filter(|(k, _)| !**k)
-                .map(|(_, m)| m)
-                .sum::<f64>();
-            self.particles_outflow += removed as u64;
+            for (f, m) in fate.iter().zip(&self.fluid.mass) {
+                match f {
+                    1 => {
+                        self.mass_outflow += m;
+                        self.particles_outflow += 1;
+                    }
+                    2 => {
+                        self.mass_sink += m;
+                        self.particles_sink += 1;
+                    }
+                    _ => {}
+                }
+            }
+            let keep: Vec<bool> = fate.iter().map(|f| *f == 0).collect();
             self.fluid.retain(&keep);
             let mut k = keep.iter();
             self.rates.acc.retain(|_| *k.next().unwrap());
@@ -549,6 +577,18 @@ impl Simulation {
     pub fn particles_outflow(&self) -> u64 {
         self.particles_outflow
     }
+    /// Mass absorbed by the sink [kg].
+    pub fn mass_sink(&self) -> f64 {
+        self.mass_sink
+    }
+    pub fn particles_sink(&self) -> u64 {
+        self.particles_sink
+    }
+    /// Fluid entering `sink` is removed from now on and counted by
+    /// [`Simulation::mass_sink`]; mass initial = now + outflow + sink.
+    pub fn set_sink(&mut self, sink: Arc<dyn Sink>) {
+        self.sink = Some(sink);
+    }
     /// Fluid particles inside a wall or the ground (0 without a solid).
     pub fn particles_in_solid(&self) -> usize {
         match &self.solid {
@@ -571,5 +611,57 @@ impl Simulation {
     /// Largest fluid speed [m/s].
     pub fn max_speed(&self) -> f64 {
         max_by(self.fluid.len(), |i| self.fluid.vel[i].norm())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{KernelKind, Tait, TimeStepFactors, setup};
+
+    struct Below(f64);
+    impl Sink for Below {
+        fn absorbs(&self, p: &Vec3) -> bool {
+            p.z < self.0
+        }
+    }
+
+    /// A falling block passes into a sink: its mass is counted there, not lost.
+    #[test]
+    fn a_sink_absorbs_and_counts_what_enters_it() {
+        let dx = 0.05;
+        let eos = Tait::new(1000.0, 20.0, 7);
+        let params = SchemeParams {
+            kernel: KernelKind::CubicSpline,
+            h: 1.3 * dx,
+            eos,
+            viscosity: 1e-3,
+            artificial_viscosity: 0.0,
+            xi: crate::CLEARY_XI_3D,
+            eta2_over_h2: 0.01,
+            gravity: Vec3::new(0.0, 0.0, -9.81),
+            density_diffusion: None,
+            time_step: TimeStepFactors::default(),
+            density_band: (0.8, 1.25),
+        };
+        let mut fluid = FluidParticles::default();
+        let block = setup::lattice_box(Vec3::zeros(), Vec3::new(0.3, 0.3, 0.3), dx);
+        fluid.push_lattice(&block, dx, |_| 1000.0);
+        let n = fluid.len() as u64;
+        let domain = Domain {
+            min: Vec3::new(-1.0, -1.0, -3.0),
+            max: Vec3::new(1.0, 1.0, 1.0),
+        };
+        let mut sim =
+            Simulation::new(params, fluid, BoundaryParticles::default(), domain, None).unwrap();
+        sim.set_sink(Arc::new(Below(-0.2)));
+        while sim.time() < 0.6 {
+            sim.step(0.6).unwrap();
+        }
+        // Free fall of 0.2 m takes 0.2 s, 0.5 m (the block's top) 0.32 s.
+        assert_eq!(sim.particles_sink(), n);
+        assert_eq!(sim.particles_outflow(), 0);
+        assert!((sim.mass_sink() - sim.mass_initial()).abs() < 1e-9 * sim.mass_initial());
+        assert_eq!(sim.fluid().len(), 0);
     }
 }

@@ -1,0 +1,114 @@
+//! `dambreak check CASE`: builds the scene without running it and prints
+//! what the run would be, as JSON: particle counts, volumes, the domain, the
+//! time step and estimates of memory and run time.
+
+use crate::scene;
+use dambreak_io::case::Case;
+use dambreak_sph::time_step::stable_dt;
+use serde::Serialize;
+use std::path::Path;
+
+/// Solver memory per particle [bytes], from the arrays `Simulation` holds
+/// (state, predicted state, rates, the step's backup, the neighbour grid),
+/// added to what building the scene took. Fitted to the peak resident set of
+/// `cases/valley.ron` (51 MB: 20 MB built scene + 3,532 fluid + 110,072
+/// boundary particles) on the reference machine.
+pub const BYTES_PER_FLUID_PARTICLE: f64 = 480.0;
+pub const BYTES_PER_BOUNDARY_PARTICLE: f64 = 250.0;
+/// Measured per thread on the 2-core reference machine (release build):
+/// fluid particle-steps per second, and boundary particles per second of the
+/// per-step boundary work (cases/valley.ron: 8.6 ms per step with 3,532
+/// fluid and 110,072 boundary particles; dambreak-box.ron: 11.3 ms with
+/// 4,800 and 37,416).
+pub const FLUID_STEPS_PER_S_PER_THREAD: f64 = 2.5e5;
+pub const BOUNDARY_STEPS_PER_S_PER_THREAD: f64 = 3.0e7;
+
+#[derive(Serialize)]
+struct Domain {
+    min: [f64; 3],
+    max: [f64; 3],
+}
+
+#[derive(Serialize)]
+struct Check {
+    case: String,
+    fluid_particles: usize,
+    boundary_particles: usize,
+    spacing_m: f64,
+    h_m: f64,
+    sound_speed_m_s: f64,
+    reservoir_volume_m3: Option<f64>,
+    reservoir_particle_volume_m3: Option<f64>,
+    sea_volume_m3: Option<f64>,
+    sea: Option<&'static str>,
+    /// Solver frame; map = solver + local_origin.
+    domain: Domain,
+    local_origin: [f64; 3],
+    /// The first step, at rest (acoustic, force and viscous criteria).
+    dt_estimate_s: f64,
+    end_time_s: f64,
+    steps_estimate: f64,
+    /// Peak resident set of building the scene plus the solver's arrays.
+    memory_estimate_bytes: f64,
+    /// From the measured throughput of the reference machine (2 cores).
+    run_time_estimate_s: f64,
+    threads: usize,
+    /// Things a user should know before running.
+    warnings: Vec<String>,
+    terrain: Option<crate::terrain_scene::TerrainReport>,
+}
+
+pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
+    let built = scene::build(case, case_file)?;
+    let p = &built.params;
+    let g = p.gravity.norm();
+    let (dt, _) = stable_dt(
+        &p.time_step,
+        p.h,
+        p.eos.sound_speed,
+        0.0,
+        g,
+        p.effective_viscosity() / p.eos.rho0,
+    );
+    // In the flow |v| reaches about c_s / 10 (eq. 6), which shortens the acoustic step.
+    let dt_flow = dt / 1.1;
+    let steps = (case.run.end_time_s / dt_flow).ceil();
+    let (nf, nb) = (built.fluid.len() as f64, built.boundary.len() as f64);
+    let threads = rayon::current_num_threads() as f64;
+    let per_step =
+        (nf / FLUID_STEPS_PER_S_PER_THREAD + nb / BOUNDARY_STEPS_PER_S_PER_THREAD) / threads;
+    let t = built.terrain.as_ref();
+    let (o, d) = (built.offset, built.domain);
+    let report = Check {
+        case: case.name.clone(),
+        fluid_particles: built.fluid.len(),
+        boundary_particles: built.boundary.len(),
+        spacing_m: built.spacing,
+        h_m: p.h,
+        sound_speed_m_s: p.eos.sound_speed,
+        reservoir_volume_m3: t.and_then(|t| t.reservoir_volume_m3.or(t.initial_depth_volume_m3)),
+        reservoir_particle_volume_m3: t.and_then(|t| t.reservoir_particle_volume_m3),
+        sea_volume_m3: t.and_then(|t| t.sea_volume_m3),
+        sea: t.and_then(|t| t.sea_mode),
+        domain: Domain {
+            min: [d.min.x, d.min.y, d.min.z],
+            max: [d.max.x, d.max.y, d.max.z],
+        },
+        local_origin: [o.x, o.y, o.z],
+        dt_estimate_s: dt,
+        end_time_s: case.run.end_time_s,
+        steps_estimate: steps,
+        memory_estimate_bytes: crate::run::peak_rss_bytes().unwrap_or(0) as f64
+            + nf * BYTES_PER_FLUID_PARTICLE
+            + nb * BYTES_PER_BOUNDARY_PARTICLE,
+        run_time_estimate_s: steps * per_step,
+        threads: threads as usize,
+        warnings: built
+            .terrain
+            .as_ref()
+            .map(|t| t.warnings())
+            .unwrap_or_default(),
+        terrain: built.terrain.clone(),
+    };
+    Ok(serde_json::to_string_pretty(&report).expect("the report serialises"))
+}

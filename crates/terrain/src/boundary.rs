@@ -1,0 +1,331 @@
+//! Terrain to boundary particles.
+//!
+//! The surface is sampled on a horizontal lattice at the chosen spacing: one
+//! particle on the surface per column, with its outward normal and the
+//! surface area it stands for, then particles below it, one spacing apart.
+//! A column is `layers * sqrt(1 + |grad z|^2)` spacings deep, so that the
+//! wall is `layers` spacings thick measured along the normal even on steep
+//! slopes (the solver's kernel must not see through it).
+//!
+//! Where the data ends (NoData, or the raster's edge) the case chooses a
+//! vertical wall of a given height above the neighbouring terrain, or an open
+//! edge that fluid leaves the domain by.
+
+use crate::dem::Dem;
+use crate::error::TerrainError;
+use crate::lattice::ColumnLattice;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+/// What happens where the valid data ends.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeMode {
+    /// A vertical wall rising `height` above the highest terrain next to it.
+    Wall { height: f64 },
+    /// No wall: fluid flows off the edge and leaves the domain (counted as outflow).
+    Open,
+}
+
+/// How the terrain is turned into particles.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct BoundaryOptions {
+    /// Particle spacing [m] (the seed: 10 m coarse, 5 m fine).
+    pub spacing: f64,
+    /// Thickness of the terrain in spacings (the solver needs its kernel support, 2h).
+    pub layers: usize,
+    pub edges: EdgeMode,
+}
+
+/// Deepest column, in multiples of `layers`, on near-vertical cliffs.
+const MAX_STEEPNESS: f64 = 4.0;
+
+/// Boundary particles in map coordinates, with their normals and areas.
+#[derive(Clone, Debug, Default)]
+pub struct TerrainParticles {
+    pub pos: Vec<Vector3<f64>>,
+    /// Outward unit normal of the surface the particle belongs to.
+    pub normal: Vec<Vector3<f64>>,
+    /// Surface area its column stands for [m^2].
+    pub area: Vec<f64>,
+    /// 0 on the surface, k for k spacings below it; for walls, the
+    /// horizontal distance in columns from the valid data.
+    pub layer: Vec<u16>,
+    /// Whether the particle belongs to an edge wall rather than the terrain.
+    pub wall: Vec<bool>,
+    pub spacing: f64,
+    pub surface_columns: usize,
+    pub wall_columns: usize,
+    /// Columns on slopes steeper than atan(MAX_STEEPNESS) whose depth was capped.
+    pub capped_columns: usize,
+}
+
+impl TerrainParticles {
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    fn push(&mut self, p: Vector3<f64>, n: Vector3<f64>, area: f64, layer: u16, wall: bool) {
+        self.pos.push(p);
+        self.normal.push(n);
+        self.area.push(area);
+        self.layer.push(layer);
+        self.wall.push(wall);
+    }
+}
+
+/// Surface of each lattice column: elevation and gradient, None off the data.
+pub(crate) fn column_surfaces(dem: &Dem, lattice: &ColumnLattice) -> Vec<Option<(f64, f64, f64)>> {
+    (0..lattice.len())
+        .into_par_iter()
+        .map(|k| {
+            let (x, y) = lattice.centre(k % lattice.nx, k / lattice.nx);
+            let z = dem.elevation(x, y)?;
+            let (gx, gy) = dem.gradient(x, y).unwrap_or((0.0, 0.0));
+            Some((z, gx, gy))
+        })
+        .collect()
+}
+
+/// Samples the terrain into boundary particles.
+pub fn boundary_particles(
+    dem: &Dem,
+    opts: &BoundaryOptions,
+) -> Result<(TerrainParticles, ColumnLattice), TerrainError> {
+    let s = opts.spacing;
+    let b = dem.bounds();
+    if !(s.is_finite() && s > 0.0) {
+        return Err(TerrainError::invalid(
+            "spacing",
+            format!("{s}: expected a finite number > 0"),
+        ));
+    }
+    if s * 2.0 > b.width().min(b.height()) {
+        return Err(TerrainError::invalid(
+            "spacing",
+            format!(
+                "{s} m: larger than half the DEM's extent ({:.1} x {:.1} m); expected a spacing that resolves the terrain",
+                b.width(),
+                b.height()
+            ),
+        ));
+    }
+    if !(1..=16).contains(&opts.layers) {
+        return Err(TerrainError::invalid(
+            "layers",
+            format!("{}: expected 1..=16", opts.layers),
+        ));
+    }
+    if let EdgeMode::Wall { height } = opts.edges {
+        if !(height.is_finite() && height >= 0.0) {
+            return Err(TerrainError::invalid(
+                "edge wall height",
+                format!("{height}: expected a finite number >= 0"),
+            ));
+        }
+    }
+    let pad = match opts.edges {
+        EdgeMode::Wall { .. } => opts.layers,
+        EdgeMode::Open => 0,
+    };
+    let lattice = ColumnLattice::over(dem, s, pad);
+    let columns = (lattice.nx as f64) * (lattice.ny as f64);
+    if columns > 2e8 {
+        return Err(TerrainError::invalid(
+            "spacing",
+            format!(
+                "{s} m gives {columns:.3e} columns over the DEM: expected at most 2e8; crop the DEM or use a coarser spacing"
+            ),
+        ));
+    }
+    let surf = column_surfaces(dem, &lattice);
+    let mut out = TerrainParticles {
+        spacing: s,
+        ..Default::default()
+    };
+    let layers = opts.layers as f64;
+    for j in 0..lattice.ny {
+        for i in 0..lattice.nx {
+            let (x, y) = lattice.centre(i, j);
+            if let Some((z, gx, gy)) = surf[j * lattice.nx + i] {
+                let stretch = (1.0 + gx * gx + gy * gy).sqrt();
+                if stretch > MAX_STEEPNESS {
+                    out.capped_columns += 1;
+                }
+                let depth = (layers * stretch.min(MAX_STEEPNESS)).ceil() as usize;
+                let n = Vector3::new(-gx, -gy, 1.0) / stretch;
+                let area = s * s * stretch;
+                for k in 0..depth {
+                    out.push(
+                        Vector3::new(x, y, z - k as f64 * s),
+                        n,
+                        area,
+                        k as u16,
+                        false,
+                    );
+                }
+                out.surface_columns += 1;
+            } else if let EdgeMode::Wall { height } = opts.edges {
+                push_wall_column(&mut out, &lattice, &surf, i, j, opts.layers, height);
+            }
+        }
+    }
+    if out.surface_columns == 0 {
+        return Err(TerrainError::invalid(
+            "terrain",
+            "no lattice column has valid elevation data: the DEM is all NoData at this spacing",
+        ));
+    }
+    Ok((out, lattice))
+}
+
+/// A wall column at an invalid lattice point within `layers` columns of valid
+/// data: from below the lowest neighbouring terrain to `height` above the highest.
+fn push_wall_column(
+    out: &mut TerrainParticles,
+    lattice: &ColumnLattice,
+    surf: &[Option<(f64, f64, f64)>],
+    i: usize,
+    j: usize,
+    layers: usize,
+    height: f64,
+) {
+    let s = lattice.spacing;
+    let r = layers as isize;
+    let (mut zmin, mut zmax, mut dist) = (f64::INFINITY, f64::NEG_INFINITY, usize::MAX);
+    let mut towards = Vector3::zeros();
+    for dj in -r..=r {
+        for di in -r..=r {
+            let (ii, jj) = (i as isize + di, j as isize + dj);
+            if ii < 0 || jj < 0 || ii >= lattice.nx as isize || jj >= lattice.ny as isize {
+                continue;
+            }
+            if let Some((z, _, _)) = surf[jj as usize * lattice.nx + ii as usize] {
+                zmin = zmin.min(z);
+                zmax = zmax.max(z);
+                dist = dist.min(di.unsigned_abs().max(dj.unsigned_abs()));
+                let d = Vector3::new(di as f64, dj as f64, 0.0);
+                towards += d / d.norm_squared();
+            }
+        }
+    }
+    if dist == usize::MAX {
+        return;
+    }
+    let n = if towards.norm() > 0.0 {
+        towards.normalize()
+    } else {
+        Vector3::z()
+    };
+    let (x, y) = lattice.centre(i, j);
+    let top = zmax + height;
+    let bottom = zmin - layers as f64 * s;
+    let count = ((top - bottom) / s).floor() as usize + 1;
+    for k in 0..count {
+        out.push(
+            Vector3::new(x, y, top - k as f64 * s),
+            n,
+            s * s,
+            dist as u16,
+            true,
+        );
+    }
+    out.wall_columns += 1;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic;
+
+    #[test]
+    fn a_flat_plane_gives_layers_with_upward_normals() {
+        let dem = synthetic::plane(50, 40, 2.0, 0.0, 0.0, 10.0);
+        let (p, lat) = boundary_particles(
+            &dem,
+            &BoundaryOptions {
+                spacing: 1.0,
+                layers: 3,
+                edges: EdgeMode::Open,
+            },
+        )
+        .unwrap();
+        assert_eq!((lat.nx, lat.ny), (100, 80));
+        assert_eq!(p.len(), 100 * 80 * 3);
+        assert_eq!(p.wall_columns, 0);
+        for k in 0..p.len() {
+            assert!((p.normal[k] - Vector3::z()).norm() < 1e-12);
+            assert!((p.area[k] - 1.0).abs() < 1e-12);
+            assert!((p.pos[k].z - (10.0 - p.layer[k] as f64)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_slope_is_thicker_vertically_and_its_normal_tilts() {
+        // z = 0.5 x: 26.6 degrees.
+        let dem = synthetic::plane(40, 40, 1.0, 0.5, 0.0, 0.0);
+        let (p, _) = boundary_particles(
+            &dem,
+            &BoundaryOptions {
+                spacing: 1.0,
+                layers: 3,
+                edges: EdgeMode::Open,
+            },
+        )
+        .unwrap();
+        let k = p
+            .pos
+            .iter()
+            .position(|q| (q.x - dem.bounds().xmin - 20.5).abs() < 1e-9)
+            .unwrap();
+        let expect = Vector3::new(-0.5, 0.0, 1.0).normalize();
+        assert!((p.normal[k] - expect).norm() < 1e-9, "{:?}", p.normal[k]);
+        assert!((p.area[k] - 1.25f64.sqrt()).abs() < 1e-9);
+        // ceil(3 * 1.118) = 4 particles per column.
+        assert_eq!(p.len(), 40 * 40 * 4);
+    }
+
+    #[test]
+    fn nodata_edges_become_walls_of_the_given_height() {
+        let dem = synthetic::plane(20, 20, 1.0, 0.0, 0.0, 5.0);
+        let with_hole = &synthetic::with_nodata(&dem, |c, _| c >= 15);
+        let opts = BoundaryOptions {
+            spacing: 1.0,
+            layers: 2,
+            edges: EdgeMode::Wall { height: 3.0 },
+        };
+        let (p, _) = boundary_particles(with_hole, &opts).unwrap();
+        assert!(p.wall_columns > 0);
+        let top = p
+            .pos
+            .iter()
+            .zip(&p.wall)
+            .filter(|(_, w)| **w)
+            .map(|(q, _)| q.z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!((top - 8.0).abs() < 1e-9);
+        let open = BoundaryOptions {
+            edges: EdgeMode::Open,
+            ..opts
+        };
+        assert_eq!(
+            boundary_particles(with_hole, &open).unwrap().0.wall_columns,
+            0
+        );
+    }
+
+    #[test]
+    fn nonsense_options_are_refused() {
+        let dem = synthetic::plane(10, 10, 1.0, 0.0, 0.0, 0.0);
+        for (s, l) in [(0.0, 3), (f64::NAN, 3), (8.0, 3), (1.0, 0)] {
+            let o = BoundaryOptions {
+                spacing: s,
+                layers: l,
+                edges: EdgeMode::Open,
+            };
+            assert!(boundary_particles(&dem, &o).is_err(), "{s} {l}");
+        }
+    }
+}
