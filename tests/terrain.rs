@@ -51,6 +51,16 @@ fn valley_check_reports_particles_volumes_and_estimates() {
     assert!((f(&v, "dt_estimate_s") / dt - 1.0).abs() < 1e-9);
     assert!(f(&v, "memory_estimate_bytes") > 0.0 && f(&v, "run_time_estimate_s") > 0.0);
     assert_eq!(v["local_origin"][1], -100.0);
+
+    // The sea as particles instead of a sink: simulated, and counted.
+    let dir = tempfile::tempdir().unwrap();
+    let case = valley_variant(dir.path(), "mode: sink", "mode: particles");
+    let (code, p, err) = check(&case, &[]);
+    assert_eq!(code, 0, "{err}");
+    let sea_n = p["terrain"]["sea_particles"].as_f64().unwrap();
+    assert!(sea_n > 100.0, "{p}");
+    assert_eq!(f(&p, "fluid_particles"), nf + sea_n);
+    assert_eq!(p["sea"], "particles");
 }
 
 #[test]
@@ -282,6 +292,29 @@ fn malpasset_reservoir_volume_matches_the_initial_depth_raster() {
         assert_eq!(v["sea"], "sink");
         assert!(v["terrain"]["edge_wall_columns"].as_u64().unwrap() > 0);
     }
+    // The same reservoir from the initial-depth raster instead of a level.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::case("malpasset.ron")).unwrap();
+    let from = text.find("        reservoir: (").unwrap();
+    let to = from + text[from..].find("        ),\n").unwrap() + "        ),\n".len();
+    let depth = format!(
+        "{}        initial_depth: (path: \"dem/malpasset/malpasset_initial_depth_20m.tif\", seed: (4500.0, 4300.0), dam_line: [(4701.18, 4143.10), (4655.50, 4392.10)]),\n{}",
+        &text[..from],
+        &text[to..]
+    );
+    let case = dir.path().join("malpasset-depth.ron");
+    std::fs::write(&case, depth).unwrap();
+    let (code, v, err) = check(&case, &[]);
+    assert_eq!(code, 0, "{err}");
+    let vol = f(&v, "reservoir_volume_m3");
+    assert!(
+        (vol / raster_reservoir_volume(&data, "20m") - 1.0).abs() < 1e-9,
+        "{vol}"
+    );
+    assert!(
+        v["terrain"]["initial_depth_particles"].as_u64().unwrap() > 500,
+        "{v}"
+    );
 }
 
 #[test]

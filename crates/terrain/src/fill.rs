@@ -142,6 +142,15 @@ pub fn reservoir_region(
 ) -> Result<WetRegion, TerrainError> {
     let what = "reservoir";
     let b = dem.bounds();
+    let lowest = dem.stats().min;
+    if level <= lowest {
+        return Err(TerrainError::invalid(
+            what,
+            format!(
+                "the water level {level} m is below the terrain everywhere (its lowest point is {lowest:.2} m): expected a level above the reservoir's bed"
+            ),
+        ));
+    }
     let Some((c, r)) = dem.cell_of(seed.0, seed.1) else {
         return Err(TerrainError::invalid(
             what,
@@ -495,5 +504,57 @@ mod tests {
         let short = Polyline::new(vec![(xd, yc - 0.5), (xd, yc + 0.5)]).unwrap();
         let e = reservoir_region(&v, level, (b.xmin + 95.0, yc), &short).unwrap_err();
         assert!(e.to_string().contains("around"), "{e}");
+    }
+
+    #[test]
+    fn no_particle_starts_within_a_spacing_of_steep_terrain() {
+        // A 45-degree V valley: vertical clearance alone would put particles
+        // 0.71 s from the sides.
+        let v = synthetic::v_valley(80, 60, 0.5, 0.0, 1.0);
+        let b = v.bounds();
+        let yc = 0.5 * (b.ymin + b.ymax);
+        let level = 8.0;
+        let sea = sea_region(&v, level, Some((b.xmin + 20.0, yc))).unwrap();
+        let s = 1.0;
+        let lattice = FillLattice {
+            columns: ColumnLattice::over(&v, s, 0),
+            z_ref: level,
+        };
+        let fill = fill_particles(&v, &sea, &lattice, |_, _| Some(level));
+        assert!(fill.len() > 50);
+        // Distance to the exact surface z = |y - yc| (a 45-degree V).
+        for p in &fill.pos {
+            let d_side = (p.z - (p.y - yc).abs()) / 2f64.sqrt();
+            let d_apex = ((p.y - yc).powi(2) + p.z.powi(2)).sqrt();
+            let d = if p.z >= (p.y - yc).abs() {
+                d_side.min(d_apex)
+            } else {
+                -1.0
+            };
+            assert!(
+                d >= s * (1.0 - 1e-6),
+                "particle {p:?} is {d} from the terrain"
+            );
+        }
+    }
+
+    #[test]
+    fn a_depth_raster_gives_its_own_volume() {
+        let (radius, level) = (100.0, 8.0);
+        let bowl = synthetic::bowl(200, 200, 1.0, radius);
+        let depth = synthetic::from_fn(200, 200, 1.0, |x, y| {
+            let z = bowl.elevation(x, y).unwrap_or(level);
+            (level - z).max(0.0)
+        });
+        let region = depth_region(&bowl, &depth, 0.01, None, None).unwrap();
+        let exact = std::f64::consts::PI * radius * level * level;
+        assert!(
+            (region.volume_m3 / exact - 1.0).abs() < 0.01,
+            "{}",
+            region.volume_m3
+        );
+        // A raster on another grid is refused.
+        let other = synthetic::bowl(100, 100, 2.0, radius);
+        assert!(depth_region(&bowl, &other, 0.01, None, None).is_err());
     }
 }
