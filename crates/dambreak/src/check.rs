@@ -11,10 +11,11 @@ use std::path::Path;
 /// Solver memory per particle [bytes], from the arrays `Simulation` holds
 /// (state, predicted state, rates, the step's backup, the neighbour grid),
 /// added to what building the scene took. Fitted to the peak resident set of
-/// `cases/valley.ron` (51 MB: 20 MB built scene + 3,532 fluid + 110,072
-/// boundary particles) on the reference machine.
+/// runs on the reference machine: `cases/valley.ron` 51 MB (20 MB built
+/// scene, 3,532 fluid + 110,072 boundary particles; estimate +12 %) and
+/// `cases/malpasset.ron` 300 MB (99 MB, 1,573 + 573,101; estimate -6 %).
 pub const BYTES_PER_FLUID_PARTICLE: f64 = 480.0;
-pub const BYTES_PER_BOUNDARY_PARTICLE: f64 = 250.0;
+pub const BYTES_PER_BOUNDARY_PARTICLE: f64 = 320.0;
 /// Measured per thread on the 2-core reference machine (release build):
 /// fluid particle-steps per second, and boundary particles per second of the
 /// per-step boundary work (cases/valley.ron: 8.6 ms per step with 3,532

@@ -181,11 +181,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         built.offset,
     );
     let terrain_report = built.terrain.clone();
+    // Shown by the default log filter (warn) unless RUST_LOG silences it.
     for w in terrain_report.iter().flat_map(|t| t.warnings()) {
         tracing::warn!("{w}");
-        if !opts.quiet {
-            eprintln!("warning: {w}");
-        }
     }
     let fluid_particles = built.fluid.len();
     let boundary_particles = built.boundary.len();
