@@ -93,6 +93,12 @@ fn out_of_range_values_name_the_field_and_the_range() {
     let (code, err) = run_into(&case, &out, &["--set", "scene.spacing_m=0.03"]);
     assert_eq!(code, 2);
     assert!(err.contains("whole number of spacings"), "{err}");
+    let (code, err) = run_into(&case, &out, &["--set", "scene.jitter=0.7"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("scene.jitter = 0.7") && err.contains("[0, 0.5)"),
+        "{err}"
+    );
     let (code, err) = stderr_of(&["run", case.to_str().unwrap(), "--set", "output.nope=1"]);
     assert_eq!(code, 2);
     assert!(err.contains("nope"), "{err}");

@@ -80,6 +80,14 @@ struct Summary<'a> {
     particles_sink: u64,
     particles_inside_walls_max: usize,
     max_speed_final_m_s: f64,
+    /// Kinetic + potential energy of the fluid in the domain [J] (potential
+    /// from the solver frame's origin); the drop from initial to final is
+    /// what viscosity, the walls and the outflow took.
+    energy_initial_j: f64,
+    energy_final_j: f64,
+    kinetic_energy_final_j: f64,
+    /// Largest fluid pressure at the end of any step [Pa].
+    max_pressure_pa: f64,
     frames: usize,
     front_final_m: Option<f64>,
     /// Peak resident memory of the process [bytes] (Linux; null elsewhere).
@@ -199,6 +207,8 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         sim.set_sink(sink);
     }
     prepare_output_dir(&opts.out, opts.overwrite)?;
+    let energy_initial = sim.kinetic_energy() + sim.potential_energy();
+    let mut max_rho = dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho[i]);
     let frames_dir = opts.out.join("frames");
     let end = opts.until.unwrap_or(case.run.end_time_s);
     let max_steps = case.run.max_steps.unwrap_or(u64::MAX);
@@ -251,12 +261,13 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         if t + 1e-12 >= next_frame || t >= end {
             let o = Instant::now();
             inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
+            let pressure = sim.fluid_pressure();
             write_frame(
                 &frames_dir,
                 frame_no,
                 t,
                 sim.fluid(),
-                &sim.fluid_pressure(),
+                &pressure,
                 &offset,
                 &case.output.format,
                 &mut index,
@@ -272,7 +283,12 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         }
         let n = sim.fluid().len();
         match sim.step(end) {
-            Ok(_) => particle_steps += n as f64,
+            Ok(_) => {
+                particle_steps += n as f64;
+                // Pressure is monotonic in density (eq. 5): track the densest particle.
+                let rho = &sim.fluid().rho;
+                max_rho = max_rho.max(dambreak_sph::reduce::max_by(rho.len(), |i| rho[i]));
+            }
             Err(e) => {
                 tracing::error!("{e}");
                 // The solver is back at the last good step: write it and the failing state.
@@ -376,6 +392,10 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         particles_sink: sim.particles_sink(),
         particles_inside_walls_max: inside_walls_max,
         max_speed_final_m_s: sim.max_speed(),
+        energy_initial_j: energy_initial,
+        energy_final_j: sim.kinetic_energy() + sim.potential_energy(),
+        kinetic_energy_final_j: sim.kinetic_energy(),
+        max_pressure_pa: sim.params().eos.pressure(max_rho),
         frames: frame_no,
         front_final_m: front.as_ref().and_then(|f| f.samples.last().map(|s| s.1)),
         peak_rss_bytes: peak_rss_bytes(),

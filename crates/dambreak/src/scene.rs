@@ -102,6 +102,9 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
             setup::hydrostatic_density(&eos, g, surface - p.z)
         });
     }
+    if let Some(j) = tank.jitter.filter(|j| *j > 0.0) {
+        jitter(&mut fluid.pos, j * dx);
+    }
     let layers = tank
         .boundary_layers
         .unwrap_or_else(|| setup::layers_for_support(2.0 * h, dx));
@@ -140,4 +143,23 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         offset: Vec3::zeros(),
         terrain: None,
     })
+}
+
+/// Moves each point by a pseudo-random offset in [-amplitude, amplitude] per
+/// axis: the same offsets on every run (a fixed-seed generator over the
+/// particle index), so perturbed runs stay reproducible.
+fn jitter(pos: &mut [Vec3], amplitude: f64) {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        // SplitMix64.
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    for p in pos {
+        *p += Vec3::new(next(), next(), next()) * amplitude;
+    }
 }

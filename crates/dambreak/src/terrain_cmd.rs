@@ -112,7 +112,7 @@ pub fn run(a: &TerrainArgs) -> Result<(), (u8, String)> {
         p.surface_columns,
         p.wall_columns,
         if p.capped_columns > 0 {
-            format!(", {} cliff columns capped in depth", p.capped_columns)
+            format!(", {} columns steeper than 76 degrees", p.capped_columns)
         } else {
             String::new()
         }

@@ -6,7 +6,7 @@ use crate::scene::{Built, scheme_params, sound_speed};
 use dambreak_io::case::{Case, DemSource, Edges, SeaMode, Terrain};
 use dambreak_io::reference::resolve_data_path;
 use dambreak_sph::{BoundaryParticles, Domain, FluidParticles, Sink, Solid, Vec3, setup};
-use dambreak_terrain::boundary::{BoundaryOptions, EdgeMode, boundary_particles};
+use dambreak_terrain::boundary::{BoundaryOptions, EdgeMode, SurfaceGrid, boundary_particles};
 use dambreak_terrain::fill::{self, FillLattice, FluidFill};
 use dambreak_terrain::lattice::LocalFrame;
 use dambreak_terrain::polyline::Polyline;
@@ -77,20 +77,17 @@ impl TerrainReport {
     }
 }
 
-/// Counts fluid below the terrain surface (a leak through the ground).
+/// Counts fluid below the terrain's surface particles (a leak through the
+/// ground): below the top particle of the column it stands over.
 struct Ground {
-    dem: Arc<Dem>,
+    surface: SurfaceGrid,
     offset: Vec3,
 }
 
 impl Solid for Ground {
     fn contains(&self, p: &Vec3) -> bool {
         let m = p + self.offset;
-        let z = self.dem.elevation(m.x, m.y).or_else(|| {
-            let (c, r) = self.dem.cell_of(m.x, m.y)?;
-            self.dem.get(c, r)
-        });
-        z.is_some_and(|z| m.z < z)
+        self.surface.is_below(m.x, m.y, m.z)
     }
 }
 
@@ -338,9 +335,8 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         min: Vec3::new(b.xmin - margin, b.ymin - margin, zmin - margin) - offset,
         max: Vec3::new(b.xmax + margin, b.ymax + margin, ztop + headroom) - offset,
     };
-    let dem = Arc::new(dem);
     let solid: Arc<dyn Solid> = Arc::new(Ground {
-        dem: dem.clone(),
+        surface: SurfaceGrid::new(columns, &terrain),
         offset,
     });
     let report = TerrainReport {

@@ -310,6 +310,11 @@ pub struct Tank {
     /// removed as outflow. Default: the interior height.
     #[serde(default)]
     pub headroom_m: Option<f64>,
+    /// Displace every fluid particle at random (deterministically) by up to
+    /// this fraction of the spacing along each axis: a perturbed start for
+    /// stability tests. Default 0.
+    #[serde(default)]
+    pub jitter: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -748,6 +753,15 @@ impl Tank {
                     "scene.headroom_m".into(),
                     h.to_string(),
                     "a finite number >= 0".into(),
+                );
+            }
+        }
+        if let Some(j) = self.jitter {
+            if !(j.is_finite() && (0.0..0.5).contains(&j)) {
+                return bad(
+                    "scene.jitter".into(),
+                    j.to_string(),
+                    "a fraction of the spacing in [0, 0.5)".into(),
                 );
             }
         }

@@ -56,7 +56,8 @@ pub struct TerrainParticles {
     pub spacing: f64,
     pub surface_columns: usize,
     pub wall_columns: usize,
-    /// Columns on slopes steeper than atan(MAX_STEEPNESS) whose depth was capped.
+    /// Columns steeper than acos(1 / MAX_STEEPNESS) = 76 degrees: their depth
+    /// comes from their neighbours rather than the slope.
     pub capped_columns: usize,
 }
 
@@ -154,7 +155,13 @@ pub fn boundary_particles(
                 if stretch > MAX_STEEPNESS {
                     out.capped_columns += 1;
                 }
-                let depth = (layers * stretch.min(MAX_STEEPNESS)).ceil() as usize;
+                // Thick enough along the normal on a slope...
+                let by_slope = (layers * stretch.min(MAX_STEEPNESS)).ceil() - 1.0;
+                // ...and down past the lowest neighbouring surface, so that a
+                // cliff between two columns is a closed wall, not a gap.
+                let lowest_neighbour = neighbour_min(&surf, &lattice, i, j).unwrap_or(z);
+                let by_neighbours = ((z - lowest_neighbour) / s).ceil() + layers - 1.0;
+                let depth = by_slope.max(by_neighbours) as usize + 1;
                 let n = Vector3::new(-gx, -gy, 1.0) / stretch;
                 let area = s * s * stretch;
                 for k in 0..depth {
@@ -179,6 +186,81 @@ pub fn boundary_particles(
         ));
     }
     Ok((out, lattice))
+}
+
+/// The lowest surface among the 8 neighbouring columns.
+fn neighbour_min(
+    surf: &[Option<(f64, f64, f64)>],
+    lattice: &ColumnLattice,
+    i: usize,
+    j: usize,
+) -> Option<f64> {
+    let mut lowest: Option<f64> = None;
+    for dj in -1isize..=1 {
+        for di in -1isize..=1 {
+            let (ii, jj) = (i as isize + di, j as isize + dj);
+            if (di, dj) == (0, 0)
+                || ii < 0
+                || jj < 0
+                || ii >= lattice.nx as isize
+                || jj >= lattice.ny as isize
+            {
+                continue;
+            }
+            if let Some((z, _, _)) = surf[jj as usize * lattice.nx + ii as usize] {
+                lowest = Some(lowest.map_or(z, |l: f64| l.min(z)));
+            }
+        }
+    }
+    lowest
+}
+
+/// The top of the terrain as the particles stand: the surface particle of
+/// each column of the lattice (NaN where there is none). A point is inside
+/// the terrain when it is below the surface particle of the column it
+/// stands over (the nearest one): the leak test of a solver.
+#[derive(Clone, Debug)]
+pub struct SurfaceGrid {
+    pub lattice: ColumnLattice,
+    top: Vec<f64>,
+}
+
+impl SurfaceGrid {
+    pub fn new(lattice: ColumnLattice, particles: &TerrainParticles) -> Self {
+        let mut top = vec![f64::NAN; lattice.len()];
+        let s = lattice.spacing;
+        for k in 0..particles.len() {
+            if particles.layer[k] == 0 && !particles.wall[k] {
+                let p = particles.pos[k];
+                let i = ((p.x - lattice.x0) / s).floor() as usize;
+                let j = ((p.y - lattice.y0) / s).floor() as usize;
+                if i < lattice.nx && j < lattice.ny {
+                    top[j * lattice.nx + i] = p.z;
+                }
+            }
+        }
+        Self { lattice, top }
+    }
+
+    /// The surface particle's elevation of the column nearest to (x, y).
+    pub fn top_at(&self, x: f64, y: f64) -> Option<f64> {
+        let l = &self.lattice;
+        let (fi, fj) = ((x - l.x0) / l.spacing, (y - l.y0) / l.spacing);
+        if !(fi >= 0.0 && fj >= 0.0) {
+            return None;
+        }
+        let (i, j) = (fi as usize, fj as usize);
+        if i >= l.nx || j >= l.ny {
+            return None;
+        }
+        let z = self.top[j * l.nx + i];
+        (!z.is_nan()).then_some(z)
+    }
+
+    /// Whether (x, y, z) is below the terrain's surface particles.
+    pub fn is_below(&self, x: f64, y: f64, z: f64) -> bool {
+        self.top_at(x, y).is_some_and(|t| z < t)
+    }
 }
 
 /// A wall column at an invalid lattice point within `layers` columns of valid
@@ -327,5 +409,37 @@ mod tests {
             };
             assert!(boundary_particles(&dem, &o).is_err(), "{s} {l}");
         }
+    }
+
+    #[test]
+    fn a_cliff_is_a_closed_wall() {
+        // A 1 m step over one 5 cm cell: the high column must reach down past
+        // the low one so fluid at the foot of the cliff meets particles.
+        let dem = synthetic::from_fn(40, 10, 0.05, |x, _| if x < 1001.0 { 1.5 } else { 2.5 });
+        let opts = BoundaryOptions {
+            spacing: 0.05,
+            layers: 3,
+            edges: EdgeMode::Open,
+        };
+        let (p, lattice) = boundary_particles(&dem, &opts).unwrap();
+        let grid = SurfaceGrid::new(lattice, &p);
+        // Every vertical gap in the columns next to the cliff is at most a spacing.
+        let foot = 1001.0 + 0.025;
+        let mut zs: Vec<f64> = p
+            .pos
+            .iter()
+            .filter(|q| (q.x - foot).abs() < 1e-9 && (q.y - 2000.275).abs() < 1e-9)
+            .map(|q| q.z)
+            .collect();
+        zs.sort_by(f64::total_cmp);
+        assert!(
+            zs[0] <= 1.5 - 2.0 * 0.05 + 1e-9,
+            "the cliff column stops at {}",
+            zs[0]
+        );
+        assert!(zs.windows(2).all(|w| w[1] - w[0] <= 0.05 + 1e-9));
+        // The leak test follows the surface particles: at the cliff column it is its top.
+        assert!(grid.is_below(foot, 2000.275, 2.0));
+        assert!(!grid.is_below(foot - 0.05, 2000.275, 1.6));
     }
 }

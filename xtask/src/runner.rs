@@ -1,0 +1,113 @@
+//! Runs the release `dambreak` binary on a case and reads what it wrote.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .canonicalize()
+        .expect("the workspace root exists")
+}
+
+/// Builds the release binary once and returns its path.
+pub fn build() -> Result<PathBuf, String> {
+    let status = Command::new("cargo")
+        .args(["build", "--release", "--quiet", "-p", "dambreak"])
+        .current_dir(root())
+        .status()
+        .map_err(|e| format!("cannot run cargo: {e}"))?;
+    if !status.success() {
+        return Err(format!(
+            "cargo build --release -p dambreak failed ({status})"
+        ));
+    }
+    Ok(root().join("target/release/dambreak"))
+}
+
+/// One run's outcome: its summary (also for a run that went unstable).
+pub struct Outcome {
+    pub ok: bool,
+    pub summary: serde_json::Value,
+}
+
+impl Outcome {
+    pub fn f(&self, key: &str) -> f64 {
+        self.summary[key].as_f64().unwrap_or(f64::NAN)
+    }
+    pub fn u(&self, key: &str) -> u64 {
+        self.summary[key].as_u64().unwrap_or(u64::MAX)
+    }
+}
+
+/// `dambreak run CASE --out OUT --overwrite --quiet ARGS...`. An unstable run
+/// (exit 1 with a summary) is an outcome, not an error; bad input is an error.
+pub fn run(bin: &Path, case: &Path, out: &Path, args: &[&str]) -> Result<Outcome, String> {
+    // A fresh directory: a refused run must not leave an old summary to read.
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    }
+    let output = Command::new(bin)
+        .arg("run")
+        .arg(case)
+        .arg("--out")
+        .arg(out)
+        .args(["--overwrite", "--quiet"])
+        .args(args)
+        .current_dir(root())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", bin.display()))?;
+    let summary_path = out.join("summary.json");
+    if !summary_path.exists() {
+        return Err(format!(
+            "{} {args:?}: no summary ({}): {}",
+            case.display(),
+            output.status,
+            String::from_utf8_lossy(&output.stderr)
+        ));
+    }
+    let summary =
+        serde_json::from_str(&std::fs::read_to_string(&summary_path).map_err(|e| e.to_string())?)
+            .map_err(|e| e.to_string())?;
+    Ok(Outcome {
+        ok: output.status.success(),
+        summary,
+    })
+}
+
+/// Reads a frame CSV (`x,y,z,vx,vy,vz,rho,p`) as rows of numbers.
+pub fn read_frame(path: &Path) -> Result<Vec<[f64; 8]>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut rows = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let mut r = [0.0; 8];
+        for (k, v) in line.split(',').enumerate().take(8) {
+            r[k] = v
+                .parse()
+                .map_err(|_| format!("{}:{}: not a number: {v}", path.display(), n + 1))?;
+        }
+        rows.push(r);
+    }
+    Ok(rows)
+}
+
+/// The frames of a run: (time, path) from `frames/index.csv`.
+pub fn frames(out: &Path) -> Result<Vec<(f64, PathBuf)>, String> {
+    let index = out.join("frames/index.csv");
+    let text = std::fs::read_to_string(&index).map_err(|e| format!("{}: {e}", index.display()))?;
+    Ok(text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut c = l.split(',');
+            let _frame = c.next()?;
+            let t: f64 = c.next()?.parse().ok()?;
+            Some((t, out.join("frames").join(c.next()?)))
+        })
+        .collect())
+}
+
+/// A row of a report table with a pass mark.
+pub fn mark(pass: bool) -> &'static str {
+    if pass { "pass" } else { "**FAIL**" }
+}

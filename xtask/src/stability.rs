@@ -1,0 +1,338 @@
+//! Stability stress tests: each reports a number and has a pass line.
+
+use crate::runner::{Outcome, frames, mark, read_frame, root, run};
+use std::path::Path;
+
+/// The shipped acoustic factor must be at most this share of the largest stable one.
+const CFL_SAFETY: f64 = 0.5;
+const SHIPPED_CFL: f64 = 0.2;
+
+struct Row {
+    name: &'static str,
+    number: String,
+    pass_line: String,
+    pass: bool,
+}
+
+pub fn validate(
+    bin: &Path,
+    out_dir: &Path,
+    quick: bool,
+    report: &mut String,
+) -> Result<bool, String> {
+    let mut rows = Vec::new();
+    let mut balances = Vec::new();
+    rows.push(cfl_sweep(bin, out_dir, &mut balances)?);
+    rows.push(violent_impact(bin, out_dir, quick, &mut balances)?);
+    rows.push(perturbed_start(bin, out_dir, &mut balances)?);
+    rows.push(steep_terrain(bin, out_dir, &mut balances)?);
+    let (long, energy) = long_run(bin, out_dir, quick, &mut balances)?;
+    rows.push(long);
+    let worst = balances.iter().fold(0.0f64, |m, b: &f64| m.max(b.abs()));
+    rows.push(Row {
+        name: "conservation: mass",
+        number: format!("largest |mass balance| over these runs {worst:.1e}"),
+        pass_line: "< 1e-12 (exact to rounding)".into(),
+        pass: worst < 1e-12,
+    });
+    rows.push(energy);
+    report.push_str(
+        "## stability stress tests\n\n| test | measured | pass line | |\n|---|---|---|---|\n",
+    );
+    let mut all = true;
+    for r in &rows {
+        all &= r.pass;
+        report.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            r.name,
+            r.number,
+            r.pass_line,
+            mark(r.pass)
+        ));
+    }
+    report.push_str("\nNot yet: the energy budget with the viscous dissipation tracked on its own (only kinetic + potential are tracked; their drop is what viscosity, walls and outflow took).\n\n");
+    Ok(all)
+}
+
+/// The box dam break at dx = 0.1 m to t = 0.6 s with the acoustic factor swept upwards.
+fn cfl_sweep(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<Row, String> {
+    let case = root().join("cases/dambreak-box.ron");
+    let mut largest = 0.0;
+    let mut seen = Vec::new();
+    for f in [0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.2, 1.5] {
+        let out = out_dir.join(format!("cfl-{f}"));
+        let set = format!("time_step.acoustic={f}");
+        let o = run(
+            bin,
+            &case,
+            &out,
+            &[
+                "--until",
+                "0.6",
+                "--set",
+                "scene.spacing_m=0.1",
+                "--set",
+                &set,
+                "--set",
+                "output.interval_s=1.0",
+                "--set",
+                "output.boundary=false",
+            ],
+        )?;
+        seen.push(format!("{f}: {}", if o.ok { "stable" } else { "unstable" }));
+        if !o.ok {
+            break;
+        }
+        balances.push(o.f("mass_balance_relative_error"));
+        largest = f;
+    }
+    Ok(Row {
+        name: "time step: largest stable acoustic factor (box, dx = 0.1 m, to 0.6 s)",
+        number: format!("{largest} ({})", seen.join(", ")),
+        pass_line: format!("shipped {SHIPPED_CFL} <= {CFL_SAFETY} x largest stable"),
+        pass: SHIPPED_CFL <= CFL_SAFETY * largest,
+    })
+}
+
+/// The column collapse in a 2 m tank: the surge hits the far wall at full speed.
+fn violent_impact(
+    bin: &Path,
+    out_dir: &Path,
+    quick: bool,
+    balances: &mut Vec<f64>,
+) -> Result<Row, String> {
+    let case = root().join("cases/dambreak-box.ron");
+    let out = out_dir.join("impact");
+    let dx = if quick {
+        "scene.spacing_m=0.05"
+    } else {
+        "scene.spacing_m=0.025"
+    };
+    let o: Outcome = run(
+        bin,
+        &case,
+        &out,
+        &[
+            "--until",
+            "1.2",
+            "--set",
+            "scene.interior_max=(2.0, 0.3, 6.0)",
+            "--set",
+            dx,
+            "--set",
+            "output.interval_s=1.0",
+            "--set",
+            "output.boundary=false",
+        ],
+    )?;
+    balances.push(o.f("mass_balance_relative_error"));
+    let p = o.f("max_pressure_pa");
+    let rho_g_h = 1000.0 * 9.81 * 2.0;
+    let escaped = o.u("particles_outflow");
+    let leaked = o.u("particles_inside_walls_max");
+    Ok(Row {
+        name: "violent impact: column of 2 m hitting the wall 1 m away (walls 6 m high), to 1.2 s",
+        number: format!(
+            "{}; escaped {escaped}, inside walls {leaked}; peak pressure {:.0} Pa = {:.2} rho g H",
+            o.summary["status"],
+            p,
+            p / rho_g_h
+        ),
+        pass_line: "ok, nothing escapes or leaks, peak pressure finite".into(),
+        pass: o.ok && escaped == 0 && leaked == 0 && p.is_finite(),
+    })
+}
+
+/// The hydrostatic tank started from a lattice jittered by 10 % of dx.
+fn perturbed_start(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<Row, String> {
+    let case = root().join("cases/hydrostatic.ron");
+    let out = out_dir.join("jitter");
+    let o = run(
+        bin,
+        &case,
+        &out,
+        &["--until", "2.0", "--set", "scene.jitter=0.1"],
+    )?;
+    balances.push(o.f("mass_balance_relative_error"));
+    let vmax = o.f("max_speed_final_m_s");
+    let limit = 0.02 * (9.81f64 * 1.0).sqrt();
+    Ok(Row {
+        name: "perturbed start: hydrostatic tank, jitter 10 % of dx, 2 s",
+        number: format!(
+            "{}; largest speed at 2 s {vmax:.2e} m/s",
+            o.summary["status"]
+        ),
+        pass_line: format!("settles: ok and largest speed < 2 % of sqrt(g H) = {limit:.3} m/s"),
+        pass: o.ok && vmax < limit,
+    })
+}
+
+/// Water released down a 60-degree slope into a 45-degree V notch at the
+/// coarsest spacing (5 cm over 1.5 m of drop).
+fn steep_terrain(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<Row, String> {
+    use dambreak_terrain::synthetic;
+    let tan60 = 3f64.sqrt();
+    let dem = synthetic::from_fn_at(60, 20, 0.05, (0.0, 0.0), |x, y| {
+        let across = (y - 0.5).abs();
+        if x < 1.0 {
+            // A basin on a plateau: floor 1.5 m, rim 2.5 m.
+            if x > 0.1 && (0.2..=0.8).contains(&y) {
+                1.5
+            } else {
+                2.5
+            }
+        } else {
+            // 60 degrees down the valley, 45 degrees across it, then a V notch.
+            (1.5 - tan60 * (x - 1.0)).max(0.0) + across
+        }
+    });
+    std::fs::create_dir_all(out_dir).map_err(|e| e.to_string())?;
+    let asc = out_dir.join("steep.asc");
+    dambreak_terrain::ascii_grid::write(&asc, &dem).map_err(|e| e.to_string())?;
+    let case = out_dir.join("steep.ron");
+    std::fs::write(
+        &case,
+        format!(
+            r#"Case(
+    name: "steep",
+    scene: terrain((
+        dem: file((path: {:?})),
+        spacing_m: 0.05,
+        edges: wall(0.5),
+        reservoir: (level_m: 2.0, seed: (0.5, 0.5), dam_line: [(1.0, -0.1), (1.0, 1.1)]),
+    )),
+    run: (end_time_s: 1.5),
+    output: (interval_s: 0.5),
+)"#,
+            asc.display().to_string()
+        ),
+    )
+    .map_err(|e| e.to_string())?;
+    let out = out_dir.join("steep");
+    let o = run(bin, &case, &out, &[])?;
+    balances.push(o.f("mass_balance_relative_error"));
+    let below = o.u("particles_inside_walls_max");
+    let st = &o.summary["stage_seconds"];
+    let total: f64 = [
+        "neighbour_grid",
+        "density_rate",
+        "forces",
+        "integrate",
+        "diagnostics",
+    ]
+    .iter()
+    .map(|k| st[*k].as_f64().unwrap_or(0.0))
+    .sum();
+    Ok(Row {
+        name: "steep terrain: 60-degree slope into a V notch, dx = 5 cm, 1.5 s",
+        number: format!(
+            "{}; below the terrain {below}; {} fluid + {} boundary particles, {:.1} s of stepping, grid {:.0} % of it",
+            o.summary["status"],
+            o.summary["fluid_particles"],
+            o.summary["boundary_particles"],
+            total,
+            100.0 * st["neighbour_grid"].as_f64().unwrap_or(0.0) / total.max(1e-9)
+        ),
+        pass_line: "ok and no particle below the terrain".into(),
+        pass: o.ok && below == 0,
+    })
+}
+
+/// The hydrostatic tank for 20,000 steps (quick) or 100,000: kinetic energy,
+/// pressure error and particle disorder per frame.
+fn long_run(
+    bin: &Path,
+    out_dir: &Path,
+    quick: bool,
+    balances: &mut Vec<f64>,
+) -> Result<(Row, Row), String> {
+    let case = root().join("cases/hydrostatic.ron");
+    let out = out_dir.join("long");
+    let steps = if quick { 20_000 } else { 100_000 };
+    let set = format!("run.max_steps={steps}");
+    let o = run(bin, &case, &out, &["--set", &set])?;
+    balances.push(o.f("mass_balance_relative_error"));
+    let (dx, rho0, g, depth) = (0.05f64, 1000.0f64, 9.81f64, 1.0f64);
+    let mass = rho0 * dx.powi(3);
+    let mut series = Vec::new();
+    for (t, path) in frames(&out)? {
+        let rows = read_frame(&path)?;
+        let ke: f64 = rows
+            .iter()
+            .map(|r| 0.5 * mass * (r[3] * r[3] + r[4] * r[4] + r[5] * r[5]))
+            .sum();
+        // Layer-mean pressure against rho0 g d, below the top two layers.
+        let mut layers = std::collections::BTreeMap::new();
+        for r in &rows {
+            let e = layers
+                .entry((r[2] / dx).floor() as i64)
+                .or_insert((0.0, 0usize));
+            e.0 += r[7];
+            e.1 += 1;
+        }
+        let top = depth / dx;
+        let perr = layers
+            .iter()
+            .filter(|(k, _)| (**k as f64) < top - 2.0)
+            .map(|(k, (p, n))| {
+                let d = depth - (*k as f64 + 0.5) * dx;
+                (p / *n as f64 / (rho0 * g * d) - 1.0).abs()
+            })
+            .fold(0.0f64, f64::max);
+        // Disorder: mean |nearest-neighbour distance - dx| / dx.
+        let nn: f64 = rows
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                rows.iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != i)
+                    .map(|(_, b)| {
+                        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2))
+                            .sqrt()
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .map(|d| (d - dx).abs() / dx)
+            .sum::<f64>()
+            / rows.len().max(1) as f64;
+        series.push((t, ke, perr, nn));
+    }
+    let early = series
+        .iter()
+        .skip(1)
+        .take(2)
+        .map(|s| s.1)
+        .fold(0.0f64, f64::max);
+    let late = series.last().map(|s| s.1).unwrap_or(f64::NAN);
+    let perr = series.iter().skip(1).map(|s| s.2).fold(0.0f64, f64::max);
+    let disorder = series.iter().map(|s| s.3).fold(0.0f64, f64::max);
+    let pass = o.ok && late <= early.max(1e-12) && perr <= 0.03 && disorder <= 0.1;
+    let long = Row {
+        name: if quick {
+            "long run: hydrostatic tank, 20,000 steps (full: 100,000)"
+        } else {
+            "long run: hydrostatic tank, 100,000 steps"
+        },
+        number: format!(
+            "{} to t = {:.2} s; kinetic energy {early:.2e} J early, {late:.2e} J at the end; pressure error <= {:.2} %; disorder <= {:.1} % of dx",
+            o.summary["status"],
+            o.f("sim_time_s"),
+            perr * 100.0,
+            disorder * 100.0
+        ),
+        pass_line:
+            "no growth of kinetic energy (end <= early), pressure error <= 3 %, disorder <= 10 %"
+                .into(),
+        pass,
+    };
+    let m_total = o.f("mass_initial_kg");
+    let drift = (o.f("energy_final_j") - o.f("energy_initial_j")) / (m_total * g * depth);
+    let energy = Row {
+        name: "conservation: energy (hydrostatic tank, kinetic + potential)",
+        number: format!("drift {drift:+.2e} of m g H over the run"),
+        pass_line: "|drift| < 1e-3 (at rest, nothing should change)".into(),
+        pass: drift.abs() < 1e-3,
+    };
+    Ok((long, energy))
+}
