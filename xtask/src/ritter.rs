@@ -1,56 +1,14 @@
-//! Ritter (1892): the dry-bed dam break against shallow-water theory.
-//!
-//! The depth profile h(x, t) from the particles (volume per x-bin over the
-//! channel width) against h = (2 c0 - x/t)^2 / (9 g) over the rarefaction
-//! -c0 t <= x <= c0 t, and the front. A particle method cannot hold water
-//! thinner than about half a spacing, so the front is compared with the
-//! point where Ritter's depth falls to dx/2, x = t (2 c0 - 3 sqrt(g dx / 2)),
-//! which tends to Ritter's 2 c0 t as dx -> 0; the lag behind 2 c0 t itself
-//! is reported too.
+//! Ritter (1892): the dry-bed dam break against shallow-water theory
+//! (`dambreak_io::ritter` holds the solution, the comparison and the
+//! tolerances with their reasons; `tests/ritter.rs` runs the same check).
 
 use crate::runner::{Outcome, frames, mark, read_frame, root, run};
+use dambreak_io::ritter::{self, DEPTH_RMS_TOLERANCE, FRONT_TOLERANCE};
 use std::path::Path;
-
-/// RMS depth error over the rarefaction, relative to h0. Set from the first
-/// measurement (6.0-6.6 % at dx = 0.02 m, 10 particles across) with room for
-/// the noise of counting particles in 5-spacing bins; it is the 1-D theory
-/// against a 3-D flow with walls, so a few per cent is the floor.
-pub const DEPTH_RMS_TOLERANCE: f64 = 0.08;
-/// Front against the resolved front x(h = dx/2): within 10 % (measured -9 % at
-/// t = 0.6 s falling to -5 % at 1.0 s for dx = 0.02 m).
-pub const FRONT_TOLERANCE: f64 = 0.10;
 
 const H0: f64 = 0.2;
 const G: f64 = 9.81;
 const WIDTH: f64 = 0.2;
-
-fn ritter_depth(x: f64, t: f64) -> f64 {
-    let c0 = (G * H0).sqrt();
-    if x <= -c0 * t {
-        H0
-    } else if x >= 2.0 * c0 * t {
-        0.0
-    } else {
-        (2.0 * c0 - x / t).powi(2) / (9.0 * G)
-    }
-}
-
-/// Depth per bin of `bin` metres from particle counts (each particle dx^3).
-fn depth_profile(rows: &[[f64; 8]], dx: f64, bin: f64) -> Vec<(f64, f64)> {
-    let mut count = std::collections::BTreeMap::new();
-    for r in rows {
-        *count.entry((r[0] / bin).floor() as i64).or_insert(0usize) += 1;
-    }
-    count
-        .into_iter()
-        .map(|(b, n)| {
-            (
-                (b as f64 + 0.5) * bin,
-                n as f64 * dx.powi(3) / (bin * WIDTH),
-            )
-        })
-        .collect()
-}
 
 pub fn validate(
     bin: &Path,
@@ -81,30 +39,20 @@ pub fn validate(
             continue;
         }
         let rows = read_frame(&path)?;
-        let prof = depth_profile(&rows, dx, 5.0 * dx);
-        let errs: Vec<f64> = prof
-            .iter()
-            .filter(|(x, _)| (-c0 * t..=c0 * t).contains(x))
-            .map(|(x, h)| (h - ritter_depth(*x, t)) / H0)
-            .collect();
-        let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len().max(1) as f64).sqrt();
-        let at_dam = prof
-            .iter()
-            .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()))
-            .map(|p| p.1 / H0)
-            .unwrap_or(f64::NAN);
+        let xs: Vec<f64> = rows.iter().map(|r| r[0]).collect();
         // front.csv is measured from the back wall at x = -2 m.
         let xf = dambreak_io::reference::interpolate(&front, t).unwrap_or(f64::NAN) - 2.0;
-        let resolved = t * (2.0 * c0 - 3.0 * (G * dx / 2.0).sqrt());
-        let err = xf / resolved - 1.0;
-        let pass = rms <= DEPTH_RMS_TOLERANCE && err.abs() <= FRONT_TOLERANCE;
+        let c = ritter::compare(&xs, xf, t, H0, G, dx, WIDTH);
+        let pass = c.passes();
+        let (rms, at_dam, resolved, err) =
+            (c.depth_rms, c.depth_at_dam, c.resolved_front, c.front_error);
         all &= pass;
         report.push_str(&format!(
             "| {t:.2} | {:.1} % | {at_dam:.3} | {xf:.3} | {resolved:.3} | {:+.1} % | {:.3} | {:+.1} % | {} |\n",
             rms * 100.0,
             err * 100.0,
             2.0 * c0 * t,
-            (xf / (2.0 * c0 * t) - 1.0) * 100.0,
+            c.lag_behind_ritter * 100.0,
             mark(pass)
         ));
     }

@@ -4,7 +4,8 @@
 //! - [`overrides`]: `--set path=value` on any case field;
 //! - [`frames`]: particle frames as VTK XML `.vtu` (ParaView) and CSV, and `frames/index.csv`;
 //! - [`atomic`]: every file is written to a temporary name and renamed;
-//! - [`reference`]: the reference data bundle and its curves.
+//! - [`reference`]: the reference data bundle and its curves;
+//! - [`ritter`]: Ritter's dam break and how a run is compared with it.
 //!
 //! ```no_run
 //! let case = dambreak_io::case::Case::from_file("cases/dambreak-box.ron".as_ref()).unwrap();
@@ -17,3 +18,4 @@ pub mod case;
 pub mod frames;
 pub mod overrides;
 pub mod reference;
+pub mod ritter;
