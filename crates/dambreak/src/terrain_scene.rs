@@ -3,7 +3,7 @@
 //! frame at the DEM's corner (the shift is reported and outputs add it back).
 
 use crate::scene::{Built, scheme_params, sound_speed};
-use dambreak_io::case::{Case, DemSource, Edges, SeaMode, Terrain};
+use dambreak_io::case::{Case, DemFile, DemSource, Edges, SeaMode, Terrain};
 use dambreak_io::reference::resolve_data_path;
 use dambreak_sph::{BoundaryParticles, Domain, FluidParticles, Sink, Solid, Vec3, setup};
 use dambreak_terrain::boundary::{BoundaryOptions, EdgeMode, SurfaceGrid, boundary_particles};
@@ -11,7 +11,7 @@ use dambreak_terrain::fill::{self, FillLattice, FluidFill};
 use dambreak_terrain::lattice::LocalFrame;
 use dambreak_terrain::polyline::Polyline;
 use dambreak_terrain::sink::SeaSink;
-use dambreak_terrain::{Bounds, Dem, read_dem, read_dem_in};
+use dambreak_terrain::{Bounds, Dem, read_dem_in};
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -111,29 +111,40 @@ fn terrain_err(e: dambreak_terrain::TerrainError) -> String {
 pub fn load_dem(t: &Terrain, case_file: &Path) -> Result<Dem, String> {
     let dem = match &t.dem {
         DemSource::Valley(v) => v.dem().with_source("synthetic valley"),
-        DemSource::File(f) => {
-            let path = resolve_data_path(&f.path, case_file)?;
-            let mut dem = read_dem_in(&path, f.reproject_epsg).map_err(terrain_err)?;
-            if let Some((xmin, ymin, xmax, ymax)) = f.crop {
-                dem = dem
-                    .crop(Bounds {
-                        xmin,
-                        ymin,
-                        xmax,
-                        ymax,
-                    })
-                    .map_err(|e| format!("scene.dem.crop: {e}"))?;
-            }
-            if let Some(r) = f.resample_m {
-                dem = dem
-                    .resample(r)
-                    .map_err(|e| format!("scene.dem.resample_m: {e}"))?;
-            }
-            dem
-        }
+        DemSource::File(f) => read_like_dem(&f.path, Some(f), case_file, "scene.dem")?,
     };
     dem.require_metric().map_err(terrain_err)?;
     Ok(dem)
+}
+
+/// Reads a raster from the data root and gives it what the case does to the
+/// DEM (reprojection, crop, resampling), so that a depth raster lands on the
+/// DEM's grid too.
+fn read_like_dem(
+    path: &str,
+    like: Option<&DemFile>,
+    case_file: &Path,
+    field: &str,
+) -> Result<Dem, String> {
+    let path = resolve_data_path(path, case_file)?;
+    let mut raster =
+        read_dem_in(&path, like.and_then(|f| f.reproject_epsg)).map_err(terrain_err)?;
+    if let Some((xmin, ymin, xmax, ymax)) = like.and_then(|f| f.crop) {
+        raster = raster
+            .crop(Bounds {
+                xmin,
+                ymin,
+                xmax,
+                ymax,
+            })
+            .map_err(|e| format!("{field}: crop: {e}"))?;
+    }
+    if let Some(r) = like.and_then(|f| f.resample_m) {
+        raster = raster
+            .resample(r)
+            .map_err(|e| format!("{field}: resample_m: {e}"))?;
+    }
+    Ok(raster)
 }
 
 fn dem_report(dem: &Dem) -> DemReport {
@@ -218,26 +229,14 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         water.extend(f);
     }
     if let Some(d) = &t.initial_depth {
-        let path = resolve_data_path(&d.path, case_file)?;
-        let depth = read_dem(&path).map_err(terrain_err)?;
+        let like = match &t.dem {
+            DemSource::File(f) => Some(f),
+            DemSource::Valley(_) => None,
+        };
+        let depth = read_like_dem(&d.path, like, case_file, "scene.initial_depth")?;
         let barrier = match &d.dam_line {
             Some(l) => Some(polyline("initial_depth.dam_line", l)?),
             None => None,
-        };
-        // A depth raster is read on its own grid; crop it as the DEM was.
-        let depth = match &t.dem {
-            DemSource::File(f) => match f.crop {
-                Some((xmin, ymin, xmax, ymax)) => depth
-                    .crop(Bounds {
-                        xmin,
-                        ymin,
-                        xmax,
-                        ymax,
-                    })
-                    .map_err(|e| format!("scene.initial_depth: {e}"))?,
-                None => depth,
-            },
-            DemSource::Valley(_) => depth,
         };
         let region = fill::depth_region(&dem, &depth, d.min_depth_m, d.seed, barrier.as_ref())
             .map_err(|e| format!("scene.initial_depth: {e}"))?;

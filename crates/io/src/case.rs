@@ -414,6 +414,38 @@ pub enum CaseError {
     Override { assignment: String, message: String },
 }
 
+/// Builds the errors of one case file's checks: the field (with a prefix
+/// such as `scene.`), its value and what was expected.
+struct Fields<'a> {
+    file: &'a Path,
+    prefix: &'static str,
+}
+
+impl Fields<'_> {
+    fn bad<T>(&self, field: &str, value: String, expected: &str) -> Result<T, CaseError> {
+        Err(CaseError::Invalid {
+            file: self.file.into(),
+            field: format!("{}{field}", self.prefix),
+            value,
+            expected: expected.into(),
+        })
+    }
+    fn positive(&self, field: &str, v: f64) -> Result<(), CaseError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            self.bad(field, v.to_string(), "a finite number > 0")
+        }
+    }
+    fn finite(&self, field: &str, v: f64) -> Result<(), CaseError> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            self.bad(field, v.to_string(), "a finite number")
+        }
+    }
+}
+
 impl Case {
     /// Reads and checks a case file.
     pub fn from_file(path: &Path) -> Result<Self, CaseError> {
@@ -440,21 +472,9 @@ impl Case {
 
     /// Checks ranges and geometry; the error names the field, its value and what was expected.
     pub fn validate(&self, file: &Path) -> Result<(), CaseError> {
-        let bad = |field: &str, value: String, expected: &str| {
-            Err(CaseError::Invalid {
-                file: file.into(),
-                field: field.into(),
-                value,
-                expected: expected.into(),
-            })
-        };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                bad(field, v.to_string(), "a finite number > 0")
-            }
-        };
+        let fields = Fields { file, prefix: "" };
+        let bad = |field: &str, value: String, expected: &str| fields.bad(field, value, expected);
+        let positive = |field: &str, v: f64| fields.positive(field, v);
         if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == ".." {
             return bad(
                 "name",
@@ -570,28 +590,13 @@ impl Case {
 
 impl Terrain {
     fn validate(&self, file: &Path) -> Result<(), CaseError> {
-        let bad = |field: &str, value: String, expected: &str| {
-            Err(CaseError::Invalid {
-                file: file.into(),
-                field: format!("scene.{field}"),
-                value,
-                expected: expected.into(),
-            })
+        let fields = Fields {
+            file,
+            prefix: "scene.",
         };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                bad(field, v.to_string(), "a finite number > 0")
-            }
-        };
-        let finite = |field: &str, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                bad(field, v.to_string(), "a finite number")
-            }
-        };
+        let bad = |field: &str, value: String, expected: &str| fields.bad(field, value, expected);
+        let positive = |field: &str, v: f64| fields.positive(field, v);
+        let finite = |field: &str, v: f64| fields.finite(field, v);
         positive("spacing_m", self.spacing_m)?;
         if let Some(b) = self.boundary_spacing_m {
             positive("boundary_spacing_m", b)?;
@@ -698,13 +703,9 @@ impl Terrain {
 
 impl Tank {
     fn validate(&self, file: &Path) -> Result<(), CaseError> {
-        let bad = |field: String, value: String, expected: String| {
-            Err(CaseError::Invalid {
-                file: file.into(),
-                field,
-                value,
-                expected,
-            })
+        let fields = Fields { file, prefix: "" };
+        let bad = |field: String, value: String, expected: String| -> Result<(), CaseError> {
+            fields.bad(&field, value, &expected)
         };
         let dx = self.spacing_m;
         if !(dx.is_finite() && dx > 0.0) {
