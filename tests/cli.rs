@@ -253,3 +253,23 @@ fn overlapping_water_blocks_are_refused() {
         "{err}"
     );
 }
+
+/// H5Part frames: one `particles.h5part` per run (its content is checked in
+/// dambreak-io's own tests); a build without HDF5 refuses the format.
+#[test]
+fn h5part_frames_need_the_hdf5_feature() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), SMALL);
+    let out = dir.path().join("h5");
+    let args = ["--until", "0.1", "--set", "output.format=[h5part]"];
+    if cfg!(feature = "hdf5") {
+        common::run_case(&case, &out, &args);
+        let bytes = std::fs::read(out.join("particles.h5part")).unwrap();
+        assert_eq!(&bytes[..8], b"\x89HDF\r\n\x1a\n", "not an HDF5 file");
+        assert!(!out.join("particles.h5part.tmp").exists());
+    } else {
+        let (code, err) = run_into(&case, &out, &args);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("--features hdf5"), "{err}");
+    }
+}

@@ -30,6 +30,11 @@ fn valley_check_reports_particles_volumes_and_estimates() {
     assert_eq!(code, 0, "{err}");
     let (nf, nb) = (f(&v, "fluid_particles"), f(&v, "boundary_particles"));
     assert!(nf > 1000.0 && nb > nf, "{v}");
+    // The front's path runs from the dam (x = 200) down the valley to the sea (x = 600).
+    let plan = &v["diagnostics"];
+    assert!(f(plan, "front_path_length_m") > 400.0, "{plan}");
+    assert!((plan["front_path_start"][0].as_f64().unwrap() - 200.0).abs() < 5.0, "{plan}");
+    assert_eq!(plan["gauges"], 2);
     // The grid volume against the same reservoir on a 4x finer DEM.
     let fine = synthetic::Valley {
         cell_m: 0.5,
@@ -94,6 +99,61 @@ fn valley_flood_runs_without_leaks_and_writes_map_coordinates() {
     let ymax = rows.iter().map(|r| r[1]).fold(f64::NEG_INFINITY, f64::max);
     assert!(ymin < 0.0 && ymax > 0.0 && ymin > -100.0 && ymax < 100.0);
     assert!(rows.iter().all(|r| r[0] > 0.0 && r[0] < 700.0));
+    flood_diagnostics_are_written_on_the_dem_grid(&out, &s);
+}
+
+/// The valley's `diagnostics` section: maps as GeoTIFF on the DEM's grid and
+/// PNG, the front down the valley, gauges, plots.
+fn flood_diagnostics_are_written_on_the_dem_grid(out: &Path, s: &serde_json::Value) {
+    let dem = synthetic::Valley::default().dem();
+    for name in ["max_depth", "max_speed", "arrival_time"] {
+        let tif = out.join(format!("maps/{name}.tif"));
+        let map = read_dem(&tif).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((map.cols(), map.rows()), (dem.cols(), dem.rows()), "{name}");
+        assert_eq!(map.transform(), dem.transform(), "{name}");
+        assert!(
+            map.values().iter().any(|v| v.is_finite()),
+            "{name} is empty"
+        );
+        assert!(
+            map.values().iter().any(|v| v.is_nan()),
+            "{name}: everything wet?"
+        );
+        common::assert_png(&out.join(format!("maps/{name}.png")));
+    }
+    // The reservoir is wet from t = 0 and about 20 m deep at the dam.
+    let depth = read_dem(&out.join("maps/max_depth.tif")).unwrap();
+    let at_dam = depth.elevation(190.0, 0.0).unwrap();
+    assert!(at_dam > 12.0 && at_dam < 25.0, "{at_dam}");
+    let arrival = read_dem(&out.join("maps/arrival_time.tif")).unwrap();
+    assert_eq!(arrival.elevation(150.0, 0.0), Some(0.0));
+    let (header, rows) = common::read_csv(&out.join("front.csv"));
+    assert_eq!(
+        header,
+        [
+            "time_s",
+            "front_along_path_m",
+            "front_horizontal_m",
+            "front_speed_m_s"
+        ]
+    );
+    // The front advances; the straight distance is never more than the path's.
+    assert!(rows.last().unwrap()[1] > rows[0][1], "{rows:?}");
+    assert!(rows.iter().all(|r| r[2] <= r[1] + 1e-9));
+    let front = &s["diagnostics"]["front"];
+    assert!(f(front, "path_length_m") > 400.0, "{front}");
+    let text = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
+    assert!(text.starts_with("time_s,gauge,level_m,depth_m,speed_m_s\n"));
+    assert!(text.contains(",below-dam,") && text.contains(",mid-valley,"));
+    let summary = std::fs::read_to_string(out.join("gauges_summary.csv")).unwrap();
+    assert!(
+        summary.starts_with("gauge,max_level_m,arrival_s\n"),
+        "{summary}"
+    );
+    for png in ["front.png", "gauges.png"] {
+        common::assert_png(&out.join("plots").join(png));
+    }
+    assert!(f(&s["diagnostics"]["maps"], "flooded_area_m2") > 5e3);
 }
 
 fn valley_variant(dir: &Path, from: &str, to: &str) -> std::path::PathBuf {
@@ -315,6 +375,46 @@ fn malpasset_reservoir_volume_matches_the_initial_depth_raster() {
         v["terrain"]["initial_depth_particles"].as_u64().unwrap() > 500,
         "{v}"
     );
+}
+
+#[test]
+fn malpasset_compares_with_the_1959_observations() {
+    let Some(_) = common::data_root_or_skip("malpasset_compares_with_the_1959_observations") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // 20 s of flow: the wave reaches P1 (about 0.3 km below the dam) at about 16 s.
+    let s = common::run_case(
+        &common::case("malpasset.ron"),
+        &out,
+        &["--until", "20", "--set", "output.interval_s=100"],
+    );
+    let stats = s["diagnostics"]["comparison"].as_array().unwrap();
+    let survey = stats
+        .iter()
+        .find(|x| x["set"] == "police survey" && x["quantity"] == "max_level_m")
+        .unwrap();
+    assert_eq!(survey["compared"], 17);
+    // The GeoClaw reference the data carries scores 3.09 m.
+    assert!(
+        (f(survey, "other_model_rmse") - 3.09).abs() < 0.01,
+        "{survey}"
+    );
+    let text = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    assert!(text.starts_with("set,id,quantity,observed,simulated,error,dry\n"));
+    // 17 survey levels, 9 scale-model levels and arrivals, 2 travel times.
+    assert_eq!(text.lines().count(), 1 + 17 + 9 + 9 + 2, "{text}");
+    let p1 = text
+        .lines()
+        .find(|l| l.starts_with("police survey,P1,"))
+        .unwrap();
+    assert!(p1.ends_with(",false"), "P1 is reached within 20 s: {p1}");
+    let gauges = std::fs::read_to_string(out.join("gauges_summary.csv")).unwrap();
+    for g in ["P1", "P17", "S6", "S14", "A", "B", "C"] {
+        assert!(gauges.contains(&format!("\n{g},")), "{g} missing: {gauges}");
+    }
+    common::assert_png(&out.join("plots/max_levels.png"));
 }
 
 #[test]

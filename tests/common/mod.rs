@@ -69,3 +69,25 @@ pub fn data_root_or_skip(test: &str) -> Option<PathBuf> {
     }
     found
 }
+
+/// A PNG that decodes, is of a plausible size and is not one flat colour.
+pub fn assert_png(path: &Path) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert!(
+        info.width >= 300 && info.height >= 200,
+        "{}",
+        path.display()
+    );
+    let px = &buf[..info.buffer_size()];
+    assert!(
+        px.chunks(3).any(|c| c != &px[..3]),
+        "{}: a single colour",
+        path.display()
+    );
+}

@@ -57,10 +57,33 @@ struct Check {
     /// Things a user should know before running.
     warnings: Vec<String>,
     terrain: Option<crate::terrain_scene::TerrainReport>,
+    /// What the case's `diagnostics` will track (None without the section).
+    diagnostics: Option<DiagnosticsPlan>,
+}
+
+#[derive(Serialize)]
+struct DiagnosticsPlan {
+    /// The front's path (e.g. down the valley from the dam) [m].
+    front_path_length_m: Option<f64>,
+    front_path_start: Option<(f64, f64)>,
+    front_path_end: Option<(f64, f64)>,
+    gauges: usize,
+    gauges_off_grid: Vec<String>,
 }
 
 pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
     let built = scene::build(case, case_file)?;
+    let diagnostics = crate::flood::build(case, built.ground.as_ref(), built.spacing, case_file)?
+        .map(|(d, _)| {
+            let path = d.front_path();
+            DiagnosticsPlan {
+                front_path_length_m: path.map(|p| p.length()),
+                front_path_start: path.map(|p| p.points()[0]),
+                front_path_end: path.map(|p| p.points()[p.points().len() - 1]),
+                gauges: d.gauges().points().len(),
+                gauges_off_grid: d.gauges().off_grid().iter().map(|s| s.to_string()).collect(),
+            }
+        });
     let p = &built.params;
     let g = p.gravity.norm();
     let (dt, _) = stable_dt(
@@ -110,6 +133,7 @@ pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
             .map(|t| t.warnings())
             .unwrap_or_default(),
         terrain: built.terrain.clone(),
+        diagnostics,
     };
     Ok(serde_json::to_string_pretty(&report).expect("the report serialises"))
 }

@@ -2,6 +2,7 @@
 //! `dambreak-io` case files and outputs.
 
 mod check;
+mod flood;
 mod front;
 mod run;
 mod scene;

@@ -31,6 +31,13 @@ pub enum RunError {
     /// Writing outputs failed: exit code 1.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// Writing the H5Part file failed: exit code 1.
+    #[cfg(feature = "hdf5")]
+    #[error(transparent)]
+    H5Part(dambreak_io::h5part::H5PartError),
+    /// Writing the flood diagnostics failed: exit code 1.
+    #[error(transparent)]
+    Diagnostics(dambreak_diagnostics::DiagnosticsError),
     /// The solver went unstable: exit code 1 (summary and frames are written).
     #[error("{0}")]
     Unstable(SphError),
@@ -60,6 +67,8 @@ struct Summary<'a> {
     fluid_particles: usize,
     fluid_particles_final: usize,
     boundary_particles: usize,
+    /// Boundary particles with fluid within reach, on average per step.
+    boundary_particles_active_mean: f64,
     threads: usize,
     steps: u64,
     sim_time_s: f64,
@@ -95,6 +104,10 @@ struct Summary<'a> {
     /// Map coordinates = solver coordinates + this; frames are written in map coordinates.
     local_origin: [f64; 3],
     terrain: Option<crate::terrain_scene::TerrainReport>,
+    /// Flood maps, front, gauges and the comparison with observations.
+    diagnostics: Option<dambreak_diagnostics::DiagnosticsSummary>,
+    /// Why the run ended: "end_time", "max_steps", "front_reached_path_end" or "unstable".
+    stopped_by: &'static str,
 }
 
 /// VmHWM from /proc/self/status.
@@ -115,7 +128,17 @@ fn prepare_output_dir(out: &Path, overwrite: bool) -> Result<(), RunError> {
         )));
     }
     if previous {
-        for stale in ["frames", "summary.json", "front.csv"] {
+        for stale in [
+            "frames",
+            "summary.json",
+            "front.csv",
+            "maps",
+            "plots",
+            "gauges.csv",
+            "gauges_summary.csv",
+            "comparison.csv",
+            "particles.h5part",
+        ] {
             let p = out.join(stale);
             let r = if p.is_dir() {
                 std::fs::remove_dir_all(&p)
@@ -145,17 +168,87 @@ fn on_map(pos: &[Vec3], offset: &Vec3) -> Vec<Vec3> {
     pos.iter().map(|p| p + offset).collect()
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Where frames go: one file per frame (vtu, csv), the run's one H5Part
+/// file, and `frames/index.csv`.
+struct FrameWriter {
+    dir: PathBuf,
+    formats: Vec<Format>,
+    index: FrameIndex,
+    #[cfg(feature = "hdf5")]
+    h5part: Option<dambreak_io::h5part::H5PartWriter>,
+}
+
+impl FrameWriter {
+    /// Refuses, before anything is written, a format this build lacks.
+    fn check(formats: &[Format]) -> Result<(), RunError> {
+        if cfg!(not(feature = "hdf5")) && formats.contains(&Format::H5part) {
+            return Err(RunError::Input(
+                "output.format = [h5part]: this build has no HDF5 output; rebuild with `--features hdf5` (needs libhdf5, e.g. apt-get install libhdf5-dev), or use vtu/csv".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn new(out: &Path, formats: &[Format]) -> Result<Self, RunError> {
+        Self::check(formats)?;
+        #[cfg(feature = "hdf5")]
+        let wants_h5 = formats.contains(&Format::H5part);
+        Ok(Self {
+            dir: out.join("frames"),
+            formats: formats.to_vec(),
+            index: FrameIndex::default(),
+            #[cfg(feature = "hdf5")]
+            h5part: if wants_h5 {
+                Some(
+                    dambreak_io::h5part::H5PartWriter::create(&out.join("particles.h5part"))
+                        .map_err(RunError::H5Part)?,
+                )
+            } else {
+                None
+            },
+        })
+    }
+
+    fn write(&mut self, n: usize, frame: &Frame<'_>) -> Result<(), RunError> {
+        for f in &self.formats {
+            let path = match f {
+                Format::Vtu => frames::frame_path(&self.dir, n, "vtu"),
+                Format::Csv => frames::frame_path(&self.dir, n, "csv"),
+                Format::H5part => {
+                    #[cfg(feature = "hdf5")]
+                    if let Some(h) = self.h5part.as_mut() {
+                        h.write_step(frame).map_err(RunError::H5Part)?;
+                    }
+                    continue;
+                }
+            };
+            match f {
+                Format::Vtu => frames::write_vtu(&path, frame)?,
+                _ => frames::write_csv(&path, frame)?,
+            }
+            self.index.push(n, frame.time, &path);
+        }
+        Ok(self.index.write(&self.dir.join("index.csv"))?)
+    }
+
+    /// Closes the H5Part file (renamed into place only now).
+    fn finish(self) -> Result<(), RunError> {
+        #[cfg(feature = "hdf5")]
+        if let Some(h) = self.h5part {
+            h.finish().map_err(RunError::H5Part)?;
+        }
+        Ok(())
+    }
+}
+
 fn write_frame(
-    dir: &Path,
+    out: &mut FrameWriter,
     n: usize,
     time: f64,
     fluid: &FluidParticles,
     pressure: &[f64],
     offset: &Vec3,
-    formats: &[Format],
-    index: &mut FrameIndex,
-) -> Result<(), OutputError> {
+) -> Result<(), RunError> {
     let pos = on_map(&fluid.pos, offset);
     let frame = Frame {
         time,
@@ -165,22 +258,12 @@ fn write_frame(
         rho: &fluid.rho,
         pressure,
     };
-    for f in formats {
-        let path = match f {
-            Format::Vtu => frames::frame_path(dir, n, "vtu"),
-            Format::Csv => frames::frame_path(dir, n, "csv"),
-        };
-        match f {
-            Format::Vtu => frames::write_vtu(&path, &frame)?,
-            Format::Csv => frames::write_csv(&path, &frame)?,
-        }
-        index.push(n, time, &path);
-    }
-    index.write(&dir.join("index.csv"))
+    out.write(n, &frame)
 }
 
 pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let started = Instant::now();
+    FrameWriter::check(&case.output.format)?;
     let built = scene::build(case, &opts.case_file).map_err(RunError::Input)?;
     let (spacing, drop_height, front_origin, offset) = (
         built.spacing,
@@ -189,6 +272,12 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         built.offset,
     );
     let terrain_report = built.terrain.clone();
+    let flood = crate::flood::build(case, built.ground.as_ref(), spacing, &opts.case_file)
+        .map_err(RunError::Input)?;
+    let (mut flood, stop_at_path_end) = match flood {
+        Some((d, stop)) => (Some(d), stop),
+        None => (None, false),
+    };
     // Shown by the default log filter (warn) unless RUST_LOG silences it.
     for w in terrain_report.iter().flat_map(|t| t.warnings()) {
         tracing::warn!("{w}");
@@ -243,7 +332,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             .progress_chars("=> "),
     );
 
-    let mut index = FrameIndex::default();
+    let mut frames_out = FrameWriter::new(&opts.out, &case.output.format)?;
     let mut frame_no = 0usize;
     let mut next_frame = 0.0;
     let mut output_time = std::time::Duration::ZERO;
@@ -253,32 +342,53 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let mut failure = None;
     let step_clock = Instant::now();
     let mut last_draw = Instant::now();
+    let mut stopped_by = "end_time";
+    let mut diagnostics_time = std::time::Duration::ZERO;
     loop {
         let t = sim.time();
         if let Some(fr) = front.as_mut() {
             fr.sample(t, &sim.fluid().pos);
         }
-        if t + 1e-12 >= next_frame || t >= end {
+        if let Some(d) = flood.as_mut() {
+            let o = Instant::now();
+            d.sample(t, &sim.fluid().pos, &sim.fluid().vel, &offset);
+            diagnostics_time += o.elapsed();
+        }
+        let front_done = stop_at_path_end
+            && flood
+                .as_ref()
+                .is_some_and(|d| d.front_reached_path_end().is_some());
+        if t + 1e-12 >= next_frame || t >= end || front_done {
             let o = Instant::now();
             inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
             let pressure = sim.fluid_pressure();
             write_frame(
-                &frames_dir,
+                &mut frames_out,
                 frame_no,
                 t,
                 sim.fluid(),
                 &pressure,
                 &offset,
-                &case.output.format,
-                &mut index,
             )?;
+            if let Some(d) = flood.as_ref().filter(|d| d.speed_frames()) {
+                d.write_speed_field(&frames_dir.join(format!("speed_{frame_no:06}.tif")))
+                    .map_err(RunError::Diagnostics)?;
+            }
             frame_no += 1;
             while next_frame <= t + 1e-12 {
                 next_frame += case.output.interval_s;
             }
             output_time += o.elapsed();
         }
+        if front_done {
+            stopped_by = "front_reached_path_end";
+            tracing::info!(time_s = t, "the front reached the end of its path");
+            break;
+        }
         if t >= end || sim.steps() >= max_steps {
+            if t < end {
+                stopped_by = "max_steps";
+            }
             break;
         }
         let n = sim.fluid().len();
@@ -294,14 +404,12 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                 // The solver is back at the last good step: write it and the failing state.
                 let failed = sim.take_failed_state();
                 write_frame(
-                    &frames_dir,
+                    &mut frames_out,
                     frame_no,
                     sim.time(),
                     sim.fluid(),
                     &sim.fluid_pressure(),
                     &offset,
-                    &case.output.format,
-                    &mut index,
                 )?;
                 if let Some(f) = failed {
                     let p: Vec<f64> = f
@@ -321,6 +429,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                     frames::write_vtu(&frames_dir.join("failed_step.vtu"), &frame)?;
                 }
                 status = format!("unstable: {e}");
+                stopped_by = "unstable";
                 failure = Some(e);
                 break;
             }
@@ -338,13 +447,20 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         }
     }
     progress.finish_and_clear();
-    let step_wall = step_clock.elapsed().as_secs_f64() - output_time.as_secs_f64();
+    let step_wall = step_clock.elapsed().as_secs_f64()
+        - output_time.as_secs_f64()
+        - diagnostics_time.as_secs_f64();
     inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
 
     let o = Instant::now();
+    frames_out.finish()?;
     if let Some(fr) = &front {
         write_text(&opts.out.join("front.csv"), &fr.csv())?;
     }
+    let diagnostics = match &flood {
+        Some(d) => Some(d.finish(&opts.out).map_err(RunError::Diagnostics)?),
+        None => None,
+    };
     output_time += o.elapsed();
     let st = sim.stage_times();
     let (m0, m1, mout, msink) = (
@@ -366,6 +482,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         fluid_particles,
         fluid_particles_final: sim.fluid().len(),
         boundary_particles,
+        boundary_particles_active_mean: sim.active_boundary_mean(),
         threads: rayon::current_num_threads(),
         steps: sim.steps(),
         sim_time_s: sim.time(),
@@ -380,7 +497,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             density_rate: st.density_rate.as_secs_f64(),
             forces: st.forces.as_secs_f64(),
             integrate: st.integrate.as_secs_f64(),
-            diagnostics: st.diagnostics.as_secs_f64(),
+            diagnostics: st.diagnostics.as_secs_f64() + diagnostics_time.as_secs_f64(),
             output: output_time.as_secs_f64(),
         },
         mass_initial_kg: m0,
@@ -401,6 +518,8 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         peak_rss_bytes: peak_rss_bytes(),
         local_origin: [offset.x, offset.y, offset.z],
         terrain: terrain_report,
+        diagnostics,
+        stopped_by,
     };
     let json = serde_json::to_string_pretty(&summary).expect("the summary serialises");
     write_text(&opts.out.join("summary.json"), &(json + "\n"))?;

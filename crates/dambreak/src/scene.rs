@@ -27,6 +27,15 @@ pub struct Built {
     pub offset: Vec3,
     /// What a terrain scene built (DEM, volumes, timings).
     pub terrain: Option<TerrainReport>,
+    /// The terrain itself, for the flood diagnostics.
+    pub ground: Option<GroundInfo>,
+}
+
+/// The DEM a terrain scene ran on (map coordinates), its dam and sea level.
+pub struct GroundInfo {
+    pub dem: dambreak_terrain::Dem,
+    pub dam_line: Option<dambreak_terrain::polyline::Polyline>,
+    pub sea_level: Option<f64>,
 }
 
 fn v(t: Triple) -> Vec3 {
@@ -142,6 +151,7 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         sink: None,
         offset: Vec3::zeros(),
         terrain: None,
+        ground: None,
     })
 }
 

@@ -68,7 +68,7 @@ impl TerrainReport {
             let share = particles / grid;
             if share < 0.8 {
                 w.push(format!(
-                    "the reservoir's particles stand for {:.0} % of its {grid:.4e} m^3: at this spacing the clearance layer over the bed (s/2 to 3s/2) is a large part of the depth; a finer spacing_m holds more",
+                    "the reservoir's particles stand for {:.0} % of its {grid:.4e} m^3: a column of depth d holds floor(d / s) particles (half a layer short on average, none where d < s), which at this spacing is a large part of the depth; a finer spacing_m holds more",
                     100.0 * share
                 ));
             }
@@ -376,5 +376,13 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         sink: sink.map(|sea| Arc::new(SeaSinkInFrame { sea, offset }) as Arc<dyn Sink>),
         offset,
         terrain: Some(report),
+        ground: Some(crate::scene::GroundInfo {
+            dam_line: match &t.reservoir {
+                Some(r) => Some(polyline("reservoir.dam_line", &r.dam_line)?),
+                None => None,
+            },
+            sea_level: t.sea.as_ref().map(|s| s.level_m),
+            dem,
+        }),
     })
 }

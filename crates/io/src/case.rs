@@ -40,6 +40,10 @@ pub struct Case {
     /// Track the surge front along +x (optional).
     #[serde(default)]
     pub front: Option<FrontProbe>,
+    /// Flood diagnostics of a terrain scene: front along a path, flood maps,
+    /// gauges, comparison with observations, plots (optional).
+    #[serde(default)]
+    pub diagnostics: Option<Diagnostics>,
 }
 
 fn default_gravity() -> Triple {
@@ -362,6 +366,107 @@ impl Default for Output {
 pub enum Format {
     Vtu,
     Csv,
+    /// All frames in one `particles.h5part` (needs the `hdf5` feature).
+    H5part,
+}
+
+/// Flood diagnostics, computed during the run on the DEM's grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Diagnostics {
+    /// Simulated time between flood-map and gauge samples [s]. Default 0:
+    /// every step, so no peak is missed.
+    pub sample_interval_s: f64,
+    /// Fluid particles over a cell that make it wet. Default 1.
+    pub min_particles: u32,
+    /// Depth at which the wave has arrived [m]. Default: a tenth of the spacing.
+    pub arrival_depth_m: Option<f64>,
+    /// The flood front along a path (optional).
+    pub front: Option<FrontPath>,
+    /// Named points (x, y in DEM coordinates).
+    pub gauges: Vec<Gauge>,
+    /// Simulated time between rows of `gauges.csv` [s]. Default 1.
+    pub gauge_interval_s: f64,
+    /// Observations to compare with; their points become gauges too.
+    pub observations: Option<Observations>,
+    /// Times of map-view speed snapshots `plots/speed_t*.png` [s].
+    pub snapshot_times_s: Vec<f64>,
+    /// Also write each frame's gridded speed as `frames/speed_NNNNNN.tif`. Default false.
+    pub speed_frames: bool,
+}
+
+impl Default for Diagnostics {
+    fn default() -> Self {
+        Self {
+            sample_interval_s: 0.0,
+            min_particles: 1,
+            arrival_depth_m: None,
+            front: None,
+            gauges: Vec::new(),
+            gauge_interval_s: 1.0,
+            observations: None,
+            snapshot_times_s: Vec::new(),
+            speed_frames: false,
+        }
+    }
+}
+
+/// The flood front along a path: the furthest bin of width `bin_m` along it
+/// holding at least `min_particles` particles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FrontPath {
+    /// Default `steepest_descent`.
+    pub path: PathChoice,
+    /// Default: the spacing.
+    pub bin_m: Option<f64>,
+    /// Default 5.
+    pub min_particles: usize,
+    /// Default 1 s.
+    pub interval_s: f64,
+    /// End the run when the front reaches the end of the path (for a
+    /// steepest-descent path: leaves the DEM or reaches the sea). Default false.
+    pub stop_at_path_end: bool,
+}
+
+impl Default for FrontPath {
+    fn default() -> Self {
+        Self {
+            path: PathChoice::SteepestDescent,
+            bin_m: None,
+            min_particles: 5,
+            interval_s: 1.0,
+            stop_at_path_end: false,
+        }
+    }
+}
+
+/// Which path the front is measured along.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PathChoice {
+    /// Down the valley from the lowest point of the dam line, to the edge of
+    /// the DEM or the sea level.
+    SteepestDescent,
+    /// Through these points (DEM coordinates), starting at the dam.
+    Polyline(Vec<(f64, f64)>),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gauge {
+    pub name: String,
+    pub x: f64,
+    pub y: f64,
+}
+
+/// Observation tables, relative to the data root.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observations {
+    /// The bundle's `observations/malpasset/` directory: police survey
+    /// P1-P17, scale model S6-S14, transformers A, B, C.
+    Malpasset(String),
 }
 
 /// Surge-front tracking along +x: the front is the furthest bin of width
@@ -565,6 +670,9 @@ impl Case {
                 return bad("front.min_particles", "0".into(), "at least 1");
             }
         }
+        if let Some(d) = &self.diagnostics {
+            d.validate(file, &self.scene)?;
+        }
         match &self.scene {
             Scene::Tank(tank) => tank.validate(file),
             Scene::Terrain(t) => t.validate(file),
@@ -585,6 +693,82 @@ impl Case {
             Some(_) => None,
             None => self.preset.density_diffusion(),
         }
+    }
+}
+
+impl Diagnostics {
+    fn validate(&self, file: &Path, scene: &Scene) -> Result<(), CaseError> {
+        let fields = Fields {
+            file,
+            prefix: "diagnostics.",
+        };
+        if matches!(scene, Scene::Tank(_)) {
+            return fields.bad(
+                "",
+                "(...)".into(),
+                "no diagnostics section for a tank scene (flood maps need a DEM); use `front` for a tank",
+            );
+        }
+        if !(self.sample_interval_s.is_finite() && self.sample_interval_s >= 0.0) {
+            return fields.bad(
+                "sample_interval_s",
+                self.sample_interval_s.to_string(),
+                "a finite number >= 0 (0: every step)",
+            );
+        }
+        if self.min_particles == 0 {
+            return fields.bad("min_particles", "0".into(), "at least 1");
+        }
+        if let Some(a) = self.arrival_depth_m {
+            fields.positive("arrival_depth_m", a)?;
+        }
+        fields.positive("gauge_interval_s", self.gauge_interval_s)?;
+        if let Some(f) = &self.front {
+            fields.positive("front.interval_s", f.interval_s)?;
+            if let Some(b) = f.bin_m {
+                fields.positive("front.bin_m", b)?;
+            }
+            if f.min_particles == 0 {
+                return fields.bad("front.min_particles", "0".into(), "at least 1");
+            }
+            if let PathChoice::Polyline(p) = &f.path {
+                if p.len() < 2 || p.iter().any(|q| !(q.0.is_finite() && q.1.is_finite())) {
+                    return fields.bad(
+                        "front.path",
+                        format!("polyline({p:?})"),
+                        "at least two points with finite coordinates",
+                    );
+                }
+            }
+        }
+        for (i, g) in self.gauges.iter().enumerate() {
+            if g.name.trim().is_empty() || g.name.contains(',') {
+                return fields.bad(
+                    &format!("gauges[{i}].name"),
+                    format!("{:?}", g.name),
+                    "a non-empty name without commas",
+                );
+            }
+            fields.finite(&format!("gauges[{i}].x"), g.x)?;
+            fields.finite(&format!("gauges[{i}].y"), g.y)?;
+            if self.gauges[..i].iter().any(|h| h.name == g.name) {
+                return fields.bad(
+                    &format!("gauges[{i}].name"),
+                    format!("{:?}", g.name),
+                    "a name used by no other gauge",
+                );
+            }
+        }
+        for (i, t) in self.snapshot_times_s.iter().enumerate() {
+            if !(t.is_finite() && *t >= 0.0) {
+                return fields.bad(
+                    &format!("snapshot_times_s[{i}]"),
+                    t.to_string(),
+                    "a finite time >= 0",
+                );
+            }
+        }
+        Ok(())
     }
 }
 

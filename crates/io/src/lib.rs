@@ -16,6 +16,8 @@
 pub mod atomic;
 pub mod case;
 pub mod frames;
+#[cfg(feature = "hdf5")]
+pub mod h5part;
 pub mod overrides;
 pub mod reference;
 pub mod ritter;

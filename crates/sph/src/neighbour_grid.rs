@@ -88,9 +88,11 @@ impl OccupiedCells {
         self.keys.len()
     }
 
-    /// The particle ranges of this set in the 3x3x3 block around cell `c`.
-    pub fn block(&self, lattice: &CellLattice, c: [u64; 3]) -> CellRanges {
-        let mut out = CellRanges::default();
+    /// Calls `f(u0, u1)` for each of the (up to nine) columns of the 3x3x3
+    /// block around cell `c` that hold occupied cells `u0..u1`: the three
+    /// cells of a column are consecutive keys, found by one binary search.
+    #[inline]
+    fn block_columns(&self, lattice: &CellLattice, c: [u64; 3], mut f: impl FnMut(usize, usize)) {
         let d = lattice.dims;
         let (z0, z1) = (c[2].saturating_sub(1), (c[2] + 1).min(d[2] - 1));
         for x in c[0].saturating_sub(1)..=(c[0] + 1).min(d[0] - 1) {
@@ -100,17 +102,41 @@ impl OccupiedCells {
                 let u0 = self.keys.partition_point(|&k| k < lo);
                 let u1 = u0 + self.keys[u0..].partition_point(|&k| k <= hi);
                 if u1 > u0 {
-                    out.ranges[out.len as usize] = (self.starts[u0], self.starts[u1]);
-                    out.len += 1;
+                    f(u0, u1);
                 }
             }
         }
+    }
+
+    /// The particle ranges of this set in the 3x3x3 block around cell `c`.
+    pub fn block(&self, lattice: &CellLattice, c: [u64; 3]) -> CellRanges {
+        let mut out = CellRanges::default();
+        self.block_columns(lattice, c, |u0, u1| {
+            out.ranges[out.len as usize] = (self.starts[u0], self.starts[u1]);
+            out.len += 1;
+        });
         out
     }
 
     /// Cell coordinates of occupied cell `u`.
     pub fn coords(&self, lattice: &CellLattice, u: usize) -> [u64; 3] {
         lattice.coords_of_key(self.keys[u])
+    }
+
+    /// The particles of occupied cell `u`.
+    pub fn particles(&self, u: usize) -> std::ops::Range<usize> {
+        self.starts[u] as usize..self.starts[u + 1] as usize
+    }
+
+    /// Calls `f(u)` for every occupied cell `u` of this set in the 3x3x3
+    /// block around cell `c`.
+    pub fn for_each_cell_in_block(
+        &self,
+        lattice: &CellLattice,
+        c: [u64; 3],
+        mut f: impl FnMut(u32),
+    ) {
+        self.block_columns(lattice, c, |u0, u1| (u0..u1).for_each(|u| f(u as u32)));
     }
 }
 
@@ -170,18 +196,26 @@ pub fn for_each_neighbour(
 
 /// The neighbour structure of one step: fluid sorted by cell, the (static)
 /// boundary sorted by cell, and for each occupied cell its 3x3x3 block ranges.
+///
+/// Only the *active* boundary takes part in a step: the boundary cells with
+/// fluid in their 3x3x3 block. The block relation is symmetric, so these are
+/// exactly the boundary particles any fluid particle can see; the rest of a
+/// 15 km DEM has no fluid neighbour, a zero density rate, and costs nothing.
 #[derive(Clone, Debug)]
 pub struct NeighbourGrid {
     pub lattice: CellLattice,
     pub fluid_cells: OccupiedCells,
     pub fluid_cell_of: Vec<u32>,
     pub boundary_cells: OccupiedCells,
-    pub boundary_cell_of: Vec<u32>,
     /// Per fluid cell: fluid ranges of its block.
     pub fluid_fluid: Vec<CellRanges>,
     /// Per fluid cell: boundary ranges of its block.
     pub fluid_boundary: Vec<CellRanges>,
-    /// Per boundary cell: fluid ranges of its block.
+    /// The active boundary particles, ascending.
+    pub active_boundary: Vec<u32>,
+    /// For each active boundary particle, its entry in `boundary_fluid`.
+    pub active_boundary_cell: Vec<u32>,
+    /// Per active boundary cell: fluid ranges of its block.
     pub boundary_fluid: Vec<CellRanges>,
 }
 
@@ -189,15 +223,15 @@ impl NeighbourGrid {
     /// Sorts the boundary once; the fluid is sorted by [`NeighbourGrid::update_fluid`].
     pub fn new(lattice: CellLattice, boundary_pos: &[Vec3]) -> (Self, Vec<u32>) {
         let (order, boundary_cells) = sort_by_cell(&lattice, boundary_pos);
-        let boundary_cell_of = cell_of_particle(&boundary_cells);
         let grid = Self {
             lattice,
             fluid_cells: OccupiedCells::default(),
             fluid_cell_of: Vec::new(),
             boundary_cells,
-            boundary_cell_of,
             fluid_fluid: Vec::new(),
             fluid_boundary: Vec::new(),
+            active_boundary: Vec::new(),
+            active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
         };
         (grid, order)
@@ -218,10 +252,29 @@ impl NeighbourGrid {
                 (fc.block(lattice, c), bc.block(lattice, c))
             })
             .unzip();
-        self.boundary_fluid = (0..bc.cell_count())
+        // Boundary cells seen by some fluid cell (each seen up to 27 times).
+        let mut active: Vec<u32> = (0..fc.cell_count())
             .into_par_iter()
-            .map(|u| fc.block(lattice, bc.coords(lattice, u)))
+            .flat_map_iter(|u| {
+                let mut seen = Vec::new();
+                bc.for_each_cell_in_block(lattice, fc.coords(lattice, u), |b| seen.push(b));
+                seen
+            })
             .collect();
+        active.par_sort_unstable();
+        active.dedup();
+        self.boundary_fluid = active
+            .par_iter()
+            .map(|&u| fc.block(lattice, bc.coords(lattice, u as usize)))
+            .collect();
+        self.active_boundary.clear();
+        self.active_boundary_cell.clear();
+        for (k, &u) in active.iter().enumerate() {
+            for i in bc.particles(u as usize) {
+                self.active_boundary.push(i as u32);
+                self.active_boundary_cell.push(k as u32);
+            }
+        }
         order
     }
 }

@@ -62,15 +62,44 @@ pub struct StepReport {
 struct Rates {
     acc: Vec<Vec3>,
     drho: Vec<f64>,
+    /// One entry per boundary particle, non-zero only for `rated_boundary`.
     drho_boundary: Vec<f64>,
+    /// The boundary particles whose rate was evaluated last (the active
+    /// boundary of that evaluation); all others have a zero rate.
+    rated_boundary: Vec<u32>,
 }
 
-/// State at the start of a step, restored when the step goes unstable.
+impl Rates {
+    /// The boundary rates that may be non-zero, in `rated_boundary` order.
+    fn rated_boundary_values(&self) -> Vec<f64> {
+        self.rated_boundary
+            .iter()
+            .map(|&i| self.drho_boundary[i as usize])
+            .collect()
+    }
+
+    /// Replaces the boundary rates by `values` on `rated` (zero elsewhere).
+    fn set_boundary_rates(&mut self, rated: Vec<u32>, values: &[f64]) {
+        for &i in &self.rated_boundary {
+            self.drho_boundary[i as usize] = 0.0;
+        }
+        for (&i, &v) in rated.iter().zip(values) {
+            self.drho_boundary[i as usize] = v;
+        }
+        self.rated_boundary = rated;
+    }
+}
+
+/// State at the start of a step, restored when the step goes unstable. The
+/// boundary densities a step changes are few (the active boundary), so they
+/// are kept as an undo log in the simulation rather than copied whole.
 #[derive(Clone, Debug)]
 struct Checkpoint {
     fluid: FluidParticles,
-    rho_boundary: Vec<f64>,
-    rates: Rates,
+    acc: Vec<Vec3>,
+    drho: Vec<f64>,
+    rated_boundary: Vec<u32>,
+    drho_rated_boundary: Vec<f64>,
     time: f64,
     mass_outflow: f64,
     particles_outflow: u64,
@@ -94,6 +123,8 @@ pub struct Simulation {
     rho_boundary_pred: Vec<f64>,
     p_over_rho2: Vec<f64>,
     p_over_rho2_boundary: Vec<f64>,
+    /// (particle, density before) for every boundary density this step changed.
+    boundary_undo: Vec<(u32, f64)>,
     time: f64,
     steps: u64,
     mass_initial: f64,
@@ -102,6 +133,8 @@ pub struct Simulation {
     mass_sink: f64,
     particles_sink: u64,
     interactions: u64,
+    /// Sum over steps of the active boundary's size.
+    active_boundary_steps: u64,
     times: StageTimes,
     failed: Option<FluidParticles>,
 }
@@ -141,6 +174,7 @@ impl Simulation {
                 acc: vec![Vec3::zeros(); n],
                 drho: vec![0.0; n],
                 drho_boundary: vec![0.0; boundary.len()],
+                rated_boundary: Vec::new(),
             },
             boundary,
             domain,
@@ -152,6 +186,7 @@ impl Simulation {
             rho_boundary_pred: Vec::new(),
             p_over_rho2: Vec::new(),
             p_over_rho2_boundary: Vec::new(),
+            boundary_undo: Vec::new(),
             time: 0.0,
             steps: 0,
             mass_initial,
@@ -160,11 +195,14 @@ impl Simulation {
             mass_sink: 0.0,
             particles_sink: 0,
             interactions: 0,
+            active_boundary_steps: 0,
             times: StageTimes::default(),
             failed: None,
         };
         sim.neighbour_grid();
         sim.initialise_boundary_density();
+        sim.rho_boundary_pred = sim.boundary.rho.clone();
+        sim.p_over_rho2_boundary = vec![0.0; sim.boundary.len()];
         sim.predict(0.0);
         sim.evaluate_rates();
         Ok(sim)
@@ -172,10 +210,13 @@ impl Simulation {
 
     /// Advances one step, no further than `t_end`.
     pub fn step(&mut self, t_end: f64) -> Result<StepReport, SphError> {
+        self.boundary_undo.clear();
         let backup = Checkpoint {
             fluid: self.fluid.clone(),
-            rho_boundary: self.boundary.rho.clone(),
-            rates: self.rates.clone(),
+            acc: self.rates.acc.clone(),
+            drho: self.rates.drho.clone(),
+            rated_boundary: self.rates.rated_boundary.clone(),
+            drho_rated_boundary: self.rates.rated_boundary_values(),
             time: self.time,
             mass_outflow: self.mass_outflow,
             particles_outflow: self.particles_outflow,
@@ -227,6 +268,7 @@ impl Simulation {
         self.time += dt;
         self.steps += 1;
         self.interactions += interactions;
+        self.active_boundary_steps += self.grid.active_boundary.len() as u64;
         self.times.integrate += t.elapsed();
 
         let t = Instant::now();
@@ -234,8 +276,13 @@ impl Simulation {
         self.times.diagnostics += t.elapsed();
         if let Err(e) = health {
             self.failed = Some(std::mem::replace(&mut self.fluid, backup.fluid));
-            self.boundary.rho = backup.rho_boundary;
-            self.rates = backup.rates;
+            for &(i, rho) in self.boundary_undo.iter().rev() {
+                self.boundary.rho[i as usize] = rho;
+            }
+            self.rates.acc = backup.acc;
+            self.rates.drho = backup.drho;
+            self.rates
+                .set_boundary_rates(backup.rated_boundary, &backup.drho_rated_boundary);
             self.time = backup.time;
             self.mass_outflow = backup.mass_outflow;
             self.particles_outflow = backup.particles_outflow;
@@ -285,12 +332,14 @@ impl Simulation {
             .for_each(|(r, d)| *r += d * half);
         let rho0 = self.params.eos.rho0;
         // Boundary densities below rho0 would pull fluid onto the wall; clamp
-        // them as DualSPHysics does for its dynamic boundaries.
-        self.boundary
-            .rho
-            .par_iter_mut()
-            .zip(&self.rates.drho_boundary)
-            .for_each(|(r, d)| *r = (*r + d * half).max(rho0));
+        // them as DualSPHysics does for its dynamic boundaries. Only the rated
+        // boundary has a rate; every other density stays as it is.
+        for &i in &self.rates.rated_boundary {
+            let i = i as usize;
+            let r = &mut self.boundary.rho[i];
+            self.boundary_undo.push((i as u32, *r));
+            *r = (*r + self.rates.drho_boundary[i] * half).max(rho0);
+        }
     }
 
     fn drift(&mut self, dt: f64) {
@@ -379,23 +428,18 @@ impl Simulation {
             .zip(&self.rates.drho)
             .map(|(r, d)| r + d * half)
             .collect();
-        self.rho_boundary_pred = self
-            .boundary
-            .rho
-            .par_iter()
-            .zip(&self.rates.drho_boundary)
-            .map(|(r, d)| (r + d * half).max(eos.rho0))
-            .collect();
         self.p_over_rho2 = self
             .rho_pred
             .par_iter()
             .map(|&r| eos.pressure(r) / (r * r))
             .collect();
-        self.p_over_rho2_boundary = self
-            .rho_boundary_pred
-            .par_iter()
-            .map(|&r| eos.pressure(r) / (r * r))
-            .collect();
+        // Only the active boundary is read by the pair loops.
+        for &i in &self.grid.active_boundary {
+            let i = i as usize;
+            let r = (self.boundary.rho[i] + self.rates.drho_boundary[i] * half).max(eos.rho0);
+            self.rho_boundary_pred[i] = r;
+            self.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
+        }
     }
 
     /// Density rates and accelerations at the predicted state; returns the
@@ -440,13 +484,17 @@ impl Simulation {
             )
         });
         continuity::fluid_density_rate(&sets, diffusion.as_ref(), &mut self.rates.drho);
-        continuity::boundary_density_rate(&sets, &mut self.rates.drho_boundary);
+        let boundary_rates = continuity::boundary_density_rate(&sets);
         self.times.density_rate += t.elapsed();
 
         let t = Instant::now();
         let terms = MomentumTerms::new(p.gravity, p.effective_viscosity(), p.xi, p.eta2());
         let interactions = momentum::fluid_accelerations(&sets, &terms, &mut self.rates.acc);
         self.times.forces += t.elapsed();
+        let t = Instant::now();
+        let active = self.grid.active_boundary.clone();
+        self.rates.set_boundary_rates(active, &boundary_rates);
+        self.times.density_rate += t.elapsed();
         interactions
     }
 
@@ -458,10 +506,11 @@ impl Simulation {
         let kernel = CubicSpline::new(self.params.h);
         let s2 = kernel.support() * kernel.support();
         let (grid, f, b) = (&self.grid, &self.fluid, &self.boundary);
-        self.boundary.rho = (0..b.len())
+        let active = (&grid.active_boundary, &grid.active_boundary_cell);
+        let rho: Vec<f64> = (0..active.0.len())
             .into_par_iter()
-            .map(|i| {
-                let cell = grid.boundary_cell_of[i] as usize;
+            .map(|n| {
+                let (i, cell) = (active.0[n] as usize, active.1[n] as usize);
                 let (mut num, mut den) = (0.0, 0.0);
                 for_each_neighbour(
                     &grid.boundary_fluid[cell],
@@ -481,6 +530,11 @@ impl Simulation {
                 }
             })
             .collect();
+        // Boundary with no fluid in reach is at rest at rho0.
+        self.boundary.rho.fill(eos.rho0);
+        for (&i, r) in self.grid.active_boundary.iter().zip(rho) {
+            self.boundary.rho[i as usize] = r;
+        }
     }
 
     fn check_health(&self) -> Result<(), SphError> {
@@ -549,6 +603,11 @@ impl Simulation {
     /// Pairs evaluated in the force loop since the start.
     pub fn interactions(&self) -> u64 {
         self.interactions
+    }
+    /// Boundary particles that took part in a step, on average: those with
+    /// fluid within reach (the rest of the terrain costs nothing).
+    pub fn active_boundary_mean(&self) -> f64 {
+        self.active_boundary_steps as f64 / self.steps.max(1) as f64
     }
     pub fn stage_times(&self) -> StageTimes {
         self.times
@@ -626,15 +685,11 @@ mod tests {
         }
     }
 
-    /// A falling block passes into a sink: its mass is counted there, not lost.
-    #[test]
-    fn a_sink_absorbs_and_counts_what_enters_it() {
-        let dx = 0.05;
-        let eos = Tait::new(1000.0, 20.0, 7);
-        let params = SchemeParams {
+    fn test_params(dx: f64) -> SchemeParams {
+        SchemeParams {
             kernel: KernelKind::CubicSpline,
             h: 1.3 * dx,
-            eos,
+            eos: Tait::new(1000.0, 20.0, 7),
             viscosity: 1e-3,
             artificial_viscosity: 0.0,
             xi: crate::CLEARY_XI_3D,
@@ -643,7 +698,58 @@ mod tests {
             density_diffusion: None,
             time_step: TimeStepFactors::default(),
             density_band: (0.8, 1.25),
+        }
+    }
+
+    /// Boundary out of the fluid's reach takes no part in a step: a run with
+    /// a far-away wall patch gives bit for bit the run without it, the patch
+    /// stays at rest at rho0, and the active boundary is the tank's only.
+    #[test]
+    fn boundary_out_of_reach_costs_nothing_and_changes_nothing() {
+        let dx = 0.05;
+        let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
+        let tank = setup::tank_walls(lo, hi, dx, 3);
+        let far = setup::lattice_box(Vec3::new(3.0, 0.0, 0.0), Vec3::new(4.0, 0.2, 0.15), dx);
+        let run = |with_far: bool| {
+            let mut fluid = FluidParticles::default();
+            let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
+            fluid.push_lattice(&block, dx, |_| 1000.0);
+            let mut boundary = BoundaryParticles::default();
+            boundary.push_lattice(&tank, dx, 1000.0);
+            if with_far {
+                boundary.push_lattice(&far, dx, 1000.0);
+            }
+            let domain = Domain {
+                min: Vec3::new(-0.5, -0.5, -0.5),
+                max: Vec3::new(4.5, 0.7, 1.0),
+            };
+            let mut sim = Simulation::new(test_params(dx), fluid, boundary, domain, None).unwrap();
+            for _ in 0..60 {
+                sim.step(1.0).unwrap();
+            }
+            sim
         };
+        let (with, without) = (run(true), run(false));
+        assert_eq!(with.fluid().pos, without.fluid().pos);
+        assert_eq!(with.fluid().rho, without.fluid().rho);
+        assert!(with.active_boundary_mean() <= tank.len() as f64);
+        let far_rho: Vec<f64> = with
+            .boundary()
+            .pos
+            .iter()
+            .zip(&with.boundary().rho)
+            .filter(|(p, _)| p.x > 2.0)
+            .map(|(_, r)| *r)
+            .collect();
+        assert_eq!(far_rho.len(), far.len());
+        assert!(far_rho.iter().all(|&r| r == 1000.0));
+    }
+
+    /// A falling block passes into a sink: its mass is counted there, not lost.
+    #[test]
+    fn a_sink_absorbs_and_counts_what_enters_it() {
+        let dx = 0.05;
+        let params = test_params(dx);
         let mut fluid = FluidParticles::default();
         let block = setup::lattice_box(Vec3::zeros(), Vec3::new(0.3, 0.3, 0.3), dx);
         fluid.push_lattice(&block, dx, |_| 1000.0);

@@ -1,8 +1,17 @@
 //! Terrain to boundary particles.
 //!
 //! The surface is sampled on a horizontal lattice at the chosen spacing: one
-//! particle on the surface per column, with its outward normal and the
-//! surface area it stands for, then particles below it, one spacing apart.
+//! surface particle per column, with its outward normal and the surface area
+//! it stands for, then particles below it, one spacing apart.
+//!
+//! The surface particle sits half a spacing *below* the DEM. Fluid rests about
+//! one spacing above dynamic boundary particles, and each fluid particle
+//! stands for the water from half a spacing below it to half a spacing above,
+//! so the bed the water feels is half a spacing above the boundary particles:
+//! with this offset that bed is the DEM itself, and a fill can start half a
+//! spacing above the DEM instead of a whole one (at 20 m over Malpasset's
+//! shallow reservoir that is the difference between a quarter and most of the
+//! water in particles).
 //! A column is `layers * sqrt(1 + |grad z|^2)` spacings deep, so that the
 //! wall is `layers` spacings thick measured along the normal even on steep
 //! slopes (the solver's kernel must not see through it).
@@ -166,7 +175,7 @@ pub fn boundary_particles(
                 let area = s * s * stretch;
                 for k in 0..depth {
                     out.push(
-                        Vector3::new(x, y, z - k as f64 * s),
+                        Vector3::new(x, y, z - (k as f64 + 0.5) * s),
                         n,
                         area,
                         k as u16,
@@ -340,7 +349,8 @@ mod tests {
         for k in 0..p.len() {
             assert!((p.normal[k] - Vector3::z()).norm() < 1e-12);
             assert!((p.area[k] - 1.0).abs() < 1e-12);
-            assert!((p.pos[k].z - (10.0 - p.layer[k] as f64)).abs() < 1e-12);
+            // Half a spacing below the DEM, then a spacing apart.
+            assert!((p.pos[k].z - (9.5 - p.layer[k] as f64)).abs() < 1e-12);
         }
     }
 
@@ -433,7 +443,7 @@ mod tests {
             .collect();
         zs.sort_by(f64::total_cmp);
         assert!(
-            zs[0] <= 1.5 - 2.0 * 0.05 + 1e-9,
+            zs[0] <= 1.5 - 2.5 * 0.05 + 1e-9,
             "the cliff column stops at {}",
             zs[0]
         );

@@ -6,7 +6,10 @@
 //! line), which gives the water volume exactly at the DEM's resolution. The
 //! particles are then placed on the fluid lattice: columns over wet cells,
 //! layers from half a spacing below the water surface down to the lowest
-//! point that keeps a spacing of clearance from the terrain.
+//! point that keeps half a spacing of clearance from the terrain (the
+//! boundary particles are half a spacing below the DEM, see `boundary`, so
+//! that is a spacing from them, and each particle's cube of water then
+//! reaches down to the DEM).
 
 use crate::dem::Dem;
 use crate::error::TerrainError;
@@ -346,7 +349,7 @@ pub struct FillLattice {
 }
 
 /// Fluid particles over the wet cells, under the surface `surface(x, y)`,
-/// at least one spacing from the terrain (measured in 3D) and never below it.
+/// at least half a spacing from the terrain (measured in 3D).
 pub fn fill_particles(
     dem: &Dem,
     region: &WetRegion,
@@ -370,7 +373,7 @@ pub fn fill_particles(
             let mut kz = ((top - lattice.z_ref) / s - 0.5 + 1e-9).floor();
             loop {
                 let z = lattice.z_ref + (kz + 0.5) * s;
-                if z < bed + s || !clear_of_terrain(dem, x, y, z, s) {
+                if z < bed + 0.5 * s || !clear_of_terrain(dem, x, y, z, 0.5 * s) {
                     break;
                 }
                 out.pos.push(Vector3::new(x, y, z));
@@ -392,7 +395,7 @@ pub fn fill_particles(
 
 /// Whether (x, y, z) is at least `s` from every surface point within a
 /// horizontal radius `s` (sampled every s/4), so no particle starts closer
-/// than a spacing to sloping terrain.
+/// than that to sloping terrain.
 fn clear_of_terrain(dem: &Dem, x: f64, y: f64, z: f64, s: f64) -> bool {
     const N: i32 = 4;
     let step = s / N as f64;
@@ -442,7 +445,7 @@ mod tests {
             sea.volume_m3
         );
         assert!(!sea.touches_edge);
-        // Particles: none closer than s to the bowl, none below it, all under the level.
+        // Particles: none closer than s/2 to the bowl, all under the level.
         let s = 2.0;
         let lattice = FillLattice {
             columns: ColumnLattice::over(&dem, s, 0),
@@ -452,14 +455,29 @@ mod tests {
         assert!(fill.len() > 100);
         for p in &fill.pos {
             let bed = dem.elevation(p.x, p.y).unwrap();
-            assert!(p.z >= bed + s - 1e-9 && p.z <= level - 0.5 * s + 1e-9);
+            assert!(p.z >= bed + 0.5 * s - 1e-9 && p.z <= level - 0.5 * s + 1e-9);
             // Lattice-aligned in z.
             let k = (p.z - level) / s - 0.5;
             assert!((k - k.round()).abs() < 1e-9);
         }
-        // The particles stand for less than the grid volume: the clearance
-        // layer above the bed is not filled.
-        assert!(fill.particle_volume_m3() < sea.volume_m3);
+        // The lowest cube of a column reaches down to the DEM (the boundary is
+        // half a spacing below it), but a column of depth d holds floor(d / s)
+        // particles: on average half a layer short. With at most 4 layers
+        // here that is about a quarter of the volume, and it shrinks as the
+        // spacing does.
+        let ratio = |s: f64| {
+            let lattice = FillLattice {
+                columns: ColumnLattice::over(&dem, s, 0),
+                z_ref: level,
+            };
+            fill_particles(&dem, &sea, &lattice, |_, _| Some(level)).particle_volume_m3()
+                / sea.volume_m3
+        };
+        let (coarse, fine) = (ratio(s), ratio(0.5 * s));
+        assert!(
+            coarse > 0.7 && coarse < fine && fine < 1.0,
+            "{coarse} {fine}"
+        );
     }
 
     #[test]
@@ -507,7 +525,7 @@ mod tests {
     }
 
     #[test]
-    fn no_particle_starts_within_a_spacing_of_steep_terrain() {
+    fn no_particle_starts_within_half_a_spacing_of_steep_terrain() {
         // A 45-degree V valley: vertical clearance alone would put particles
         // 0.71 s from the sides.
         let v = synthetic::v_valley(80, 60, 0.5, 0.0, 1.0);
@@ -532,7 +550,7 @@ mod tests {
                 -1.0
             };
             assert!(
-                d >= s * (1.0 - 1e-6),
+                d >= 0.5 * s * (1.0 - 1e-6),
                 "particle {p:?} is {d} from the terrain"
             );
         }

@@ -29,6 +29,7 @@ pub mod boundary;
 pub mod dem;
 mod error;
 pub mod fill;
+pub mod flow_path;
 #[cfg(feature = "gdal")]
 pub mod gdal_raster;
 pub mod geotiff;
