@@ -33,7 +33,10 @@ fn valley_check_reports_particles_volumes_and_estimates() {
     // The front's path runs from the dam (x = 200) down the valley to the sea (x = 600).
     let plan = &v["diagnostics"];
     assert!(f(plan, "front_path_length_m") > 400.0, "{plan}");
-    assert!((plan["front_path_start"][0].as_f64().unwrap() - 200.0).abs() < 5.0, "{plan}");
+    assert!(
+        (plan["front_path_start"][0].as_f64().unwrap() - 200.0).abs() < 5.0,
+        "{plan}"
+    );
     assert_eq!(plan["gauges"], 2);
     // The grid volume against the same reservoir on a 4x finer DEM.
     let fine = synthetic::Valley {
@@ -247,10 +250,11 @@ fn terrain_command_writes_particles_and_refuses_bad_dems() {
     );
     let (header, rows) = common::read_csv(&csv);
     assert_eq!(header, ["x", "y", "z", "nx", "ny", "nz", "area"]);
-    // One surface particle per column, in the DEM's coordinates, on the bowl.
+    // One surface particle per column, in the DEM's coordinates, half a
+    // spacing below the bowl's surface.
     let surface: Vec<&Vec<f64>> = rows
         .iter()
-        .filter(|r| (r[2] - bowl.elevation(r[0], r[1]).unwrap()).abs() < 1e-9)
+        .filter(|r| (r[2] - (bowl.elevation(r[0], r[1]).unwrap() - 2.5)).abs() < 1e-9)
         .collect();
     assert_eq!(surface.len(), 60 * 40);
     assert!(rows.iter().all(|r| r[0] > 1000.0 && r[1] > 2000.0));

@@ -81,7 +81,12 @@ pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
                 front_path_start: path.map(|p| p.points()[0]),
                 front_path_end: path.map(|p| p.points()[p.points().len() - 1]),
                 gauges: d.gauges().points().len(),
-                gauges_off_grid: d.gauges().off_grid().iter().map(|s| s.to_string()).collect(),
+                gauges_off_grid: d
+                    .gauges()
+                    .off_grid()
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
             }
         });
     let p = &built.params;

@@ -81,7 +81,7 @@ fn front_path(f: &case::FrontPath, ground: &GroundInfo) -> Result<Polyline, Stri
         }
         PathChoice::SteepestDescent => {
             let dam = ground.dam_line.as_ref().ok_or(
-                "diagnostics.front.path = steepest_descent: starts at the dam, but the scene has no reservoir dam_line; give a polyline([...])",
+                "diagnostics.front.path = steepest_descent: starts at the dam, but the scene has no dam line (reservoir.dam_line or initial_depth.dam_line); give a polyline([...])",
             )?;
             let dem = &ground.dem;
             let start = flow_path::lowest_point_on_line(dem, dam, 0.25 * dem.cell_size().0)

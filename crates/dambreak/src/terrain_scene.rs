@@ -377,9 +377,13 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         offset,
         terrain: Some(report),
         ground: Some(crate::scene::GroundInfo {
-            dam_line: match &t.reservoir {
-                Some(r) => Some(polyline("reservoir.dam_line", &r.dam_line)?),
-                None => None,
+            dam_line: match (
+                &t.reservoir,
+                t.initial_depth.as_ref().and_then(|d| d.dam_line.as_ref()),
+            ) {
+                (Some(r), _) => Some(polyline("reservoir.dam_line", &r.dam_line)?),
+                (None, Some(l)) => Some(polyline("initial_depth.dam_line", l)?),
+                (None, None) => None,
             },
             sea_level: t.sea.as_ref().map(|s| s.level_m),
             dem,

@@ -2,10 +2,12 @@
 //! first arrival, updated from the particles at every sample (every step by
 //! default), so no frame interval hides a peak.
 //!
-//! A sample finds, for each cell the particles cover, the highest particle
-//! and the fastest one. The water surface there is the top particle plus
-//! half a spacing (a particle stands for a cube of water), and the depth is
-//! that surface minus the bed. Only touched cells are visited: the cost is
+//! The depth is the particles' water volume per area: each particle spreads
+//! its volume (a cube of one spacing) over the cells within `MapGrid::radius`
+//! with weights that sum to one, so the map holds exactly the particles'
+//! volume, and a thin sheet of particles gives a thin depth rather than a
+//! whole spacing. The speed of a cell is the volume-weighted mean speed of
+//! the water over it. Only touched cells are visited: the cost is
 //! proportional to the particles, not to the DEM.
 
 use crate::map_grid::MapGrid;
@@ -14,17 +16,17 @@ use nalgebra::Vector3;
 /// The water at one cell in the latest sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CellWater {
-    /// Water surface elevation [m].
+    /// Water surface elevation: bed + depth [m].
     pub level: f64,
-    /// Depth above the bed [m].
+    /// Water volume per area [m].
     pub depth: f64,
-    /// Fastest particle over the cell [m/s].
+    /// Volume-weighted mean speed of the water over the cell [m/s].
     pub speed: f64,
 }
 
 /// Running maxima and first-arrival times on the map grid.
 pub struct FloodMaps {
-    half_spacing: f64,
+    particle_volume: f64,
     min_particles: u32,
     arrival_depth: f64,
     /// Per cell, NaN where the water never came.
@@ -34,20 +36,24 @@ pub struct FloodMaps {
     // The latest sample: valid where `stamp == sample_id`.
     sample_id: u32,
     stamp: Vec<u32>,
-    top: Vec<f32>,
+    depth: Vec<f64>,
+    /// Sum of depth x speed (the speed's volume weighting).
+    flux: Vec<f64>,
     count: Vec<u32>,
-    speed: Vec<f32>,
     touched: Vec<u32>,
+    /// Per-particle scratch: the cells it covers and their weights.
+    covered: Vec<(u32, f64)>,
     samples: u64,
 }
 
 impl FloodMaps {
-    /// `min_particles` over a cell make it wet; a cell has *arrived* once its
-    /// depth reaches `arrival_depth` [m].
+    /// Particles of `spacing` (each a cube of water); a cell is wet when at
+    /// least `min_particles` spread water onto it, and the wave has arrived
+    /// once its depth reaches `arrival_depth` [m].
     pub fn new(grid: &MapGrid, spacing: f64, min_particles: u32, arrival_depth: f64) -> Self {
         let n = grid.len();
         Self {
-            half_spacing: 0.5 * spacing,
+            particle_volume: spacing.powi(3),
             min_particles: min_particles.max(1),
             arrival_depth,
             max_depth: vec![f32::NAN; n],
@@ -55,10 +61,11 @@ impl FloodMaps {
             arrival: vec![f32::NAN; n],
             sample_id: 0,
             stamp: vec![0; n],
-            top: vec![0.0; n],
+            depth: vec![0.0; n],
+            flux: vec![0.0; n],
             count: vec![0; n],
-            speed: vec![0.0; n],
             touched: Vec::new(),
+            covered: Vec::new(),
             samples: 0,
         }
     }
@@ -81,22 +88,35 @@ impl FloodMaps {
         }
         self.touched.clear();
         let id = self.sample_id;
+        let per_area = self.particle_volume / grid.dem().cell_area();
         for (p, v) in pos.iter().zip(vel) {
-            let (x, y, z) = (p.x + offset.x, p.y + offset.y, (p.z + offset.z) as f32);
-            let speed = v.norm() as f32;
-            grid.for_each_covered(x, y, |k| {
-                if self.stamp[k] != id {
-                    self.stamp[k] = id;
-                    self.top[k] = z;
-                    self.count[k] = 1;
-                    self.speed[k] = speed;
-                    self.touched.push(k as u32);
-                } else {
-                    self.top[k] = self.top[k].max(z);
-                    self.count[k] += 1;
-                    self.speed[k] = self.speed[k].max(speed);
+            self.covered.clear();
+            let mut total = 0.0;
+            grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
+                let w = grid.weight(r2);
+                if w > 0.0 {
+                    self.covered.push((k as u32, w));
+                    total += w;
                 }
             });
+            if total <= 0.0 {
+                continue; // over NoData only (an edge wall): not on the map
+            }
+            let speed = v.norm();
+            for &(k, w) in &self.covered {
+                let k = k as usize;
+                let d = per_area * w / total;
+                if self.stamp[k] != id {
+                    self.stamp[k] = id;
+                    self.depth[k] = 0.0;
+                    self.flux[k] = 0.0;
+                    self.count[k] = 0;
+                    self.touched.push(k as u32);
+                }
+                self.depth[k] += d;
+                self.flux[k] += d * speed;
+                self.count[k] += 1;
+            }
         }
         let t = time as f32;
         for &k in &self.touched {
@@ -104,14 +124,13 @@ impl FloodMaps {
             if self.count[k] < self.min_particles {
                 continue;
             }
-            let depth = (self.top[k] as f64 + self.half_spacing - grid.bed(k)) as f32;
-            if depth <= 0.0 {
-                continue;
-            }
+            let depth = self.depth[k];
+            let speed = (self.flux[k] / depth) as f32;
+            let depth32 = depth as f32;
             // f32::max ignores the NaN of a cell that was dry so far.
-            self.max_depth[k] = self.max_depth[k].max(depth);
-            self.max_speed[k] = self.max_speed[k].max(self.speed[k]);
-            if self.arrival[k].is_nan() && depth as f64 >= self.arrival_depth {
+            self.max_depth[k] = self.max_depth[k].max(depth32);
+            self.max_speed[k] = self.max_speed[k].max(speed);
+            if self.arrival[k].is_nan() && depth >= self.arrival_depth {
                 self.arrival[k] = t;
             }
         }
@@ -123,12 +142,11 @@ impl FloodMaps {
         if self.stamp[k] != self.sample_id || self.count[k] < self.min_particles {
             return None;
         }
-        let level = self.top[k] as f64 + self.half_spacing;
-        let depth = level - grid.bed(k);
+        let depth = self.depth[k];
         (depth > 0.0).then_some(CellWater {
-            level,
+            level: grid.bed(k) + depth,
             depth,
-            speed: self.speed[k] as f64,
+            speed: self.flux[k] / depth,
         })
     }
 
@@ -191,54 +209,87 @@ mod tests {
     use super::*;
     use dambreak_terrain::synthetic;
 
+    /// A flat sheet of `layers` particle layers over [x0, x1] x [y0, y1]
+    /// (1 m spacing, cell centres), moving at `v`.
+    fn sheet(
+        dem: &dambreak_terrain::Dem,
+        cols: std::ops::Range<usize>,
+        layers: usize,
+        v: Vector3<f64>,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let mut pos = Vec::new();
+        for r in 0..dem.rows() {
+            for c in cols.clone() {
+                let (x, y) = dem.centre(c, r);
+                for k in 0..layers {
+                    pos.push(Vector3::new(x, y, 0.5 + k as f64));
+                }
+            }
+        }
+        let vel = vec![v; pos.len()];
+        (pos, vel)
+    }
+
     #[test]
-    fn a_column_of_particles_gives_its_depth_and_the_peak_is_kept() {
+    fn a_sheet_of_particles_gives_its_depth_and_the_peak_is_kept() {
         // Flat bed at z = 0, 1 m cells, particles 1 m apart.
-        let dem = synthetic::plane(20, 20, 1.0, 0.0, 0.0, 0.0);
+        let dem = synthetic::plane(30, 20, 1.0, 0.0, 0.0, 0.0);
         let grid = MapGrid::new(&dem, 1.0);
         let mut maps = FloodMaps::new(&grid, 1.0, 1, 0.5);
-        let (x, y) = dem.centre(10, 10);
-        let column = |n: usize| -> Vec<Vector3<f64>> {
-            (0..n).map(|k| Vector3::new(x, y, 0.5 + k as f64)).collect()
-        };
-        let vel = vec![Vector3::new(3.0, 4.0, 0.0); 3];
         let zero = Vector3::zeros();
-        // Three particles: the surface is 3 m up.
-        maps.sample(&grid, 1.0, &column(3), &vel, &zero);
+        let (pos, vel) = sheet(&dem, 0..20, 3, Vector3::new(3.0, 4.0, 0.0));
+        maps.sample(&grid, 1.0, &pos, &vel, &zero);
+        // Inside the sheet: three layers of 1 m^3 per m^2 are 3 m of water.
+        let (x, y) = dem.centre(10, 10);
         let k = grid.index_of(x, y).unwrap();
         let w = maps.water_at(&grid, k).unwrap();
-        assert!((w.depth - 3.0).abs() < 1e-6 && (w.speed - 5.0).abs() < 1e-6);
-        // Then one particle: the current depth drops, the maximum stays.
-        maps.sample(&grid, 2.0, &column(1), &vel[..1], &zero);
-        assert!((maps.water_at(&grid, k).unwrap().depth - 1.0).abs() < 1e-6);
+        assert!((w.depth - 3.0).abs() < 1e-9, "{w:?}");
+        assert!((w.speed - 5.0).abs() < 1e-9 && (w.level - 3.0).abs() < 1e-9);
+        // Every particle's volume is on the map, spread beyond the sheet's edge.
+        let total: f64 = (0..grid.len())
+            .filter_map(|k| maps.water_at(&grid, k))
+            .map(|w| w.depth)
+            .sum();
+        assert!((total - pos.len() as f64).abs() < 1e-6, "{total}");
+        // Then one layer: the current depth drops, the maximum stays.
+        let (one, v1) = sheet(&dem, 0..20, 1, Vector3::zeros());
+        maps.sample(&grid, 2.0, &one, &v1, &zero);
+        assert!((maps.water_at(&grid, k).unwrap().depth - 1.0).abs() < 1e-9);
         assert!((maps.max_depth_at(k).unwrap() - 3.0).abs() < 1e-6);
+        assert!((maps.max_speed()[k] - 5.0).abs() < 1e-6);
         assert_eq!(maps.arrival_time()[k], 1.0);
-        // A dry cell far away has no value.
-        assert!(maps.max_depth()[0].is_nan());
+        // A cell far from the sheet stays dry.
+        let far = grid
+            .index_of(dem.centre(28, 10).0, dem.centre(28, 10).1)
+            .unwrap();
+        assert!(maps.max_depth()[far].is_nan());
         // Then nothing: the cell is dry now.
         maps.sample(&grid, 3.0, &[], &[], &zero);
         assert!(maps.water_at(&grid, k).is_none());
         let e = maps.extent(&grid);
-        assert_eq!(e.max_depth_m.map(|d| d.round()), Some(3.0));
-        assert!(e.flooded_area_m2 >= 1.0);
+        // (At the raster's border a particle's water stays on the raster, so
+        // the border cells are a little deeper.)
+        assert!(e.max_depth_m.unwrap() >= 3.0 - 1e-6);
+        assert!(e.flooded_area_m2 >= 20.0 * 20.0);
     }
 
     #[test]
-    fn arrival_waits_for_the_threshold_depth() {
+    fn a_lone_particle_is_a_thin_layer_and_arrival_waits_for_the_threshold() {
         let dem = synthetic::plane(10, 10, 1.0, 0.0, 0.0, 0.0);
         let grid = MapGrid::new(&dem, 1.0);
-        let mut maps = FloodMaps::new(&grid, 1.0, 1, 1.5);
+        let mut maps = FloodMaps::new(&grid, 1.0, 1, 0.8);
         let (x, y) = dem.centre(5, 5);
         let k = grid.index_of(x, y).unwrap();
-        let v = [Vector3::zeros(), Vector3::zeros()];
         let zero = Vector3::zeros();
+        let v = [Vector3::zeros(); 4];
+        // One 1 m^3 particle spread over its cell and the neighbours: less
+        // than 1 m deep (0.69 m at its own cell).
         maps.sample(&grid, 1.0, &[Vector3::new(x, y, 0.5)], &v[..1], &zero);
-        assert!(
-            maps.arrival_time()[k].is_nan(),
-            "1 m is below the 1.5 m threshold"
-        );
-        let two = [Vector3::new(x, y, 0.5), Vector3::new(x, y, 1.5)];
-        maps.sample(&grid, 2.0, &two, &v, &zero);
+        let d = maps.water_at(&grid, k).unwrap().depth;
+        assert!(d > 0.5 && d < 0.8, "{d}");
+        assert!(maps.arrival_time()[k].is_nan(), "below the 0.8 m threshold");
+        let column: Vec<_> = (0..4).map(|i| Vector3::new(x, y, 0.5 + i as f64)).collect();
+        maps.sample(&grid, 2.0, &column, &v, &zero);
         assert_eq!(maps.arrival_time()[k], 2.0);
     }
 }

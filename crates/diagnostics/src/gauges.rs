@@ -200,11 +200,18 @@ mod tests {
         let mut g = Gauges::new(&grid, points, 0.5, 1.0);
         assert_eq!(g.off_grid(), vec!["far"]);
         let zero = Vector3::zeros();
-        let v = [Vector3::new(1.0, 0.0, 0.0); 2];
-        // Dry at t = 0, two particles deep at t = 1, one at t = 2.
+        // Dry at t = 0, then a sheet of water over the whole DEM one, two and
+        // one layers deep (1 m^3 particles on the 1 m cell centres).
         for (t, n) in [(0.0, 0usize), (0.5, 1), (1.0, 2), (2.0, 1)] {
-            let pos: Vec<_> = (0..n).map(|k| Vector3::new(x, y, 2.5 + k as f64)).collect();
-            maps.sample(&grid, t, &pos, &v[..n], &zero);
+            let mut pos = Vec::new();
+            for r in 0..dem.rows() {
+                for c in 0..dem.cols() {
+                    let (px, py) = dem.centre(c, r);
+                    pos.extend((0..n).map(|k| Vector3::new(px, py, 2.5 + k as f64)));
+                }
+            }
+            let v = vec![Vector3::new(1.0, 0.0, 0.0); pos.len()];
+            maps.sample(&grid, t, &pos, &v, &zero);
             g.sample(&grid, &maps, t);
         }
         let s = &g.summaries()[0];

@@ -146,7 +146,7 @@ pub struct MapGridSummary {
     pub cols: usize,
     pub rows: usize,
     pub cell_m: (f64, f64),
-    /// Radius within which a particle covers a cell [m].
+    /// Radius over which a particle's water is spread [m].
     pub particle_radius_m: f64,
 }
 

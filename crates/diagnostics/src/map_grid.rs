@@ -1,5 +1,5 @@
 //! The DEM's grid as the diagnostics see it: cell geometry, the bed, and the
-//! cells a particle covers.
+//! cells a particle's water is spread over.
 
 use dambreak_terrain::geotiff::{self, SampleType};
 use dambreak_terrain::{Dem, TerrainError};
@@ -10,29 +10,30 @@ use std::path::Path;
 #[derive(Clone, Debug)]
 pub struct MapGrid {
     dem: Dem,
-    /// Horizontal radius within which a particle covers a cell centre [m].
+    /// Horizontal radius over which a particle's water is spread [m].
     pub radius: f64,
-    /// Cell offsets (dc, dr) within `radius` of a cell centre, nearest first
-    /// would not matter: every covered cell is updated.
+    /// Cell offsets (dc, dr) that can lie within `radius` of a point in the
+    /// cell (0, 0).
     offsets: Vec<(i64, i64)>,
 }
 
 impl MapGrid {
-    /// A particle covers the cells whose centres lie within one particle
-    /// spacing of it, or half a cell diagonal when cells are larger, so every
-    /// particle reaches at least the cell it is in and a particle lattice
-    /// leaves no holes in the maps.
+    /// A particle's water is spread over the cells whose centres lie within
+    /// 1.5 particle spacings of it (at least 0.75 of a cell diagonal when cells
+    /// are larger), so every particle reaches its own cell and a lattice of
+    /// particles gives a smooth depth.
     pub fn new(dem: &Dem, spacing: f64) -> Self {
         let (cx, cy) = dem.cell_size();
-        let radius = spacing.max(0.5 * (cx * cx + cy * cy).sqrt());
-        let (nx, ny) = ((radius / cx).ceil() as i64, (radius / cy).ceil() as i64);
+        let radius = (1.5 * spacing).max(0.75 * (cx * cx + cy * cy).sqrt());
+        // A point anywhere in cell (0, 0) reaches cells up to this many away.
+        let (nx, ny) = (
+            (radius / cx).ceil() as i64 + 1,
+            (radius / cy).ceil() as i64 + 1,
+        );
         let mut offsets = Vec::new();
         for dr in -ny..=ny {
             for dc in -nx..=nx {
-                let (dx, dy) = (dc as f64 * cx, dr as f64 * cy);
-                if dx * dx + dy * dy <= radius * radius * (1.0 + 1e-9) {
-                    offsets.push((dc, dr));
-                }
+                offsets.push((dc, dr));
             }
         }
         Self {
@@ -61,11 +62,22 @@ impl MapGrid {
         self.dem.cell_of(x, y).map(|(c, r)| r * self.dem.cols() + c)
     }
 
-    /// Calls `f(k)` for every valid (not NoData) cell whose centre is within
-    /// `radius` of the map point (x, y), including cells around the edge
-    /// cell when the point is just off the raster.
+    /// The weight of a cell whose centre is at squared distance `r2` from a
+    /// particle: (1 - r / R)^2 inside the radius R, zero outside. Callers
+    /// normalise it over the cells a particle covers, so the water is spread,
+    /// never created or lost.
     #[inline]
-    pub fn for_each_covered(&self, x: f64, y: f64, mut f: impl FnMut(usize)) {
+    pub fn weight(&self, r2: f64) -> f64 {
+        let q = 1.0 - r2.sqrt() / self.radius;
+        if q > 0.0 { q * q } else { 0.0 }
+    }
+
+    /// Calls `f(k, r2)` for every valid (not NoData) cell whose centre is
+    /// within `radius` of the map point (x, y), with the squared distance,
+    /// including cells around the edge cell when the point is just off the
+    /// raster.
+    #[inline]
+    pub fn for_each_covered(&self, x: f64, y: f64, mut f: impl FnMut(usize, f64)) {
         let (pc, pr) = self.dem.pixel_coords(x, y);
         let (cols, rows) = (self.dem.cols() as i64, self.dem.rows() as i64);
         let (c0, r0) = (pc.floor() as i64, pr.floor() as i64);
@@ -82,12 +94,13 @@ impl MapGrid {
             // Distance from the point to that cell's centre, in metres.
             let dx = (c as f64 + 0.5 - pc) * cx;
             let dy = (r as f64 + 0.5 - pr) * cy;
-            if dx * dx + dy * dy > r2 {
+            let d2 = dx * dx + dy * dy;
+            if d2 >= r2 {
                 continue;
             }
             let k = (r * cols + c) as usize;
             if !self.bed(k).is_nan() {
-                f(k);
+                f(k, d2);
             }
         }
     }
@@ -119,19 +132,26 @@ mod tests {
     fn a_particle_covers_the_cells_within_its_radius() {
         let dem = synthetic::plane(10, 10, 2.0, 0.0, 0.0, 0.0);
         let grid = MapGrid::new(&dem, 2.0);
+        assert_eq!(grid.radius, 3.0);
         let (x, y) = dem.centre(4, 4);
         let mut hit = Vec::new();
-        grid.for_each_covered(x, y, |k| hit.push(k));
-        hit.sort();
-        // The centre and its 4 edge neighbours (diagonals are 2.83 m away).
-        let idx = |c: usize, r: usize| r * 10 + c;
-        assert_eq!(
-            hit,
-            vec![idx(4, 3), idx(3, 4), idx(4, 4), idx(5, 4), idx(4, 5)]
-        );
+        grid.for_each_covered(x, y, |k, r2| hit.push((k, r2)));
+        // The centre, its 4 edge and 4 diagonal neighbours (2.83 m < 3 m);
+        // not the cells 4 m away.
+        assert_eq!(hit.len(), 9);
+        assert!(hit.iter().all(|h| h.1 < 9.0));
+        assert_eq!(grid.weight(0.0), 1.0);
+        assert_eq!(grid.weight(9.0), 0.0);
+        // Off centre: the cells within the radius of the point itself.
+        let mut n = 0;
+        grid.for_each_covered(x + 0.9, y + 0.9, |_, r2| {
+            assert!(r2 < 9.0);
+            n += 1
+        });
+        assert!(n >= 4, "{n}");
         // A point far off the raster covers nothing.
         let mut none = 0;
-        grid.for_each_covered(x + 1000.0, y, |_| none += 1);
+        grid.for_each_covered(x + 1000.0, y, |_, _| none += 1);
         assert_eq!(none, 0);
     }
 }
