@@ -54,6 +54,14 @@ pub fn build(
             bin_m: f.bin_m.unwrap_or(spacing),
             min_particles: f.min_particles,
             interval_s: f.interval_s,
+            dam: ground
+                .dam_line
+                .clone()
+                .zip(ground.upstream_point)
+                .map(|(line, p)| dambreak_diagnostics::front::DamSide {
+                    line,
+                    upstream_point: p,
+                }),
         });
         stop_at_end = f.stop_at_path_end;
     }

@@ -35,6 +35,8 @@ pub struct Built {
 pub struct GroundInfo {
     pub dem: dambreak_terrain::Dem,
     pub dam_line: Option<dambreak_terrain::polyline::Polyline>,
+    /// A point on the reservoir's side of the dam line (its seed).
+    pub upstream_point: Option<(f64, f64)>,
     pub sea_level: Option<f64>,
 }
 

@@ -385,6 +385,11 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
                 (None, Some(l)) => Some(polyline("initial_depth.dam_line", l)?),
                 (None, None) => None,
             },
+            upstream_point: t
+                .reservoir
+                .as_ref()
+                .map(|r| r.seed)
+                .or_else(|| t.initial_depth.as_ref().and_then(|d| d.seed)),
             sea_level: t.sea.as_ref().map(|s| s.level_m),
             dem,
         }),

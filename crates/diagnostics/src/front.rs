@@ -5,6 +5,9 @@
 //! once), so a particle's distance along the path is one lookup. The front
 //! is the furthest particle of the furthest bin that holds at least
 //! `min_particles` particles, so one splashing particle does not count.
+//! Water still behind the dam line is not the flood: a reservoir arm that
+//! lies beside the path downstream would otherwise count as the front at
+//! t = 0, so particles on the reservoir's side of the dam line are left out.
 
 use crate::map_grid::MapGrid;
 use dambreak_terrain::polyline::Polyline;
@@ -22,6 +25,40 @@ pub struct FrontSample {
     pub speed_m_s: f64,
 }
 
+/// The dam line and a point on its reservoir side: particles on that side
+/// (of the nearest segment, extended) are not the flood.
+#[derive(Clone, Debug)]
+pub struct DamSide {
+    pub line: Polyline,
+    pub upstream_point: (f64, f64),
+}
+
+impl DamSide {
+    /// Which side of the line's nearest segment (x, y) is on: +1 or -1.
+    fn side(&self, x: f64, y: f64) -> f64 {
+        let pts = self.line.points();
+        let mut best = (f64::INFINITY, 1.0);
+        for w in pts.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let (ux, uy) = (b.0 - a.0, b.1 - a.1);
+            let len2 = (ux * ux + uy * uy).max(1e-300);
+            let t = (((x - a.0) * ux + (y - a.1) * uy) / len2).clamp(0.0, 1.0);
+            let (qx, qy) = (a.0 + t * ux, a.1 + t * uy);
+            let d2 = (x - qx).powi(2) + (y - qy).powi(2);
+            if d2 < best.0 {
+                let cross = ux * (y - a.1) - uy * (x - a.0);
+                best = (d2, if cross >= 0.0 { 1.0 } else { -1.0 });
+            }
+        }
+        best.1
+    }
+
+    /// Whether (x, y) is on the reservoir's side.
+    pub fn is_upstream(&self, x: f64, y: f64) -> bool {
+        self.side(x, y) == self.side(self.upstream_point.0, self.upstream_point.1)
+    }
+}
+
 /// Tracks the front along a path during a run.
 pub struct FrontAlongPath {
     vertices: Vec<(f64, f64)>,
@@ -32,6 +69,7 @@ pub struct FrontAlongPath {
     min_particles: usize,
     interval: f64,
     next: f64,
+    dam: Option<DamSide>,
     pub samples: Vec<FrontSample>,
 }
 
@@ -53,8 +91,15 @@ impl FrontAlongPath {
             min_particles: min_particles.max(1),
             interval,
             next: 0.0,
+            dam: None,
             samples: Vec::new(),
         }
+    }
+
+    /// Leaves out the water on the reservoir's side of the dam line.
+    pub fn with_dam(mut self, dam: Option<DamSide>) -> Self {
+        self.dam = dam;
+        self
     }
 
     /// The path as resampled (map coordinates) with the distance along it.
@@ -115,7 +160,11 @@ impl FrontAlongPath {
         let mut count = vec![0usize; bins];
         let mut furthest = vec![f64::NEG_INFINITY; bins];
         for p in pos {
-            let Some(k) = grid.index_of(p.x + offset.x, p.y + offset.y) else {
+            let (x, y) = (p.x + offset.x, p.y + offset.y);
+            if self.dam.as_ref().is_some_and(|d| d.is_upstream(x, y)) {
+                continue;
+            }
+            let Some(k) = grid.index_of(x, y) else {
                 continue;
             };
             let v = self.nearest[k];
@@ -266,6 +315,40 @@ mod tests {
         ])
         .unwrap();
         (dem, grid, path)
+    }
+
+    #[test]
+    fn water_behind_the_dam_is_not_the_front() {
+        let (dem, grid, path) = setup();
+        let b = dem.bounds();
+        let yc = 0.5 * (b.ymin + b.ymax);
+        // A dam across the path's start; a reservoir arm west of it but
+        // beside the path's downstream part (south of it, still west of the
+        // dam's extension).
+        let dam = DamSide {
+            line: Polyline::new(vec![(b.xmin + 50.0, yc - 30.0), (b.xmin + 50.0, yc - 10.0)])
+                .unwrap(),
+            upstream_point: (b.xmin + 20.0, yc - 20.0),
+        };
+        let arm: Vec<Vector3<f64>> = (0..10)
+            .map(|i| Vector3::new(b.xmin + 45.0 - i as f64, yc - 40.0, 0.5))
+            .collect();
+        let plain = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0);
+        let fenced = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_dam(Some(dam));
+        assert!(plain.front(&grid, &arm, &Vector3::zeros()).is_some());
+        assert_eq!(fenced.front(&grid, &arm, &Vector3::zeros()), None);
+        // Water past the dam counts.
+        let flood: Vec<Vector3<f64>> = (0..30)
+            .map(|i| {
+                Vector3::new(
+                    b.xmin + 60.0 + (i / 3) as f64,
+                    yc - 21.0 + (i % 3) as f64,
+                    0.5,
+                )
+            })
+            .collect();
+        let f = fenced.front(&grid, &flood, &Vector3::zeros()).unwrap();
+        assert!((f - 19.0).abs() <= 2.0, "{f}");
     }
 
     #[test]

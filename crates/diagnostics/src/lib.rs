@@ -64,6 +64,8 @@ pub struct FrontConfig {
     pub bin_m: f64,
     pub min_particles: usize,
     pub interval_s: f64,
+    /// Water on the reservoir's side of this dam line is not the front.
+    pub dam: Option<front::DamSide>,
 }
 
 /// What to compute; everything is optional except the maps, which the
@@ -168,10 +170,10 @@ impl Diagnostics {
     pub fn new(dem: &Dem, cfg: DiagnosticsConfig) -> Self {
         let grid = MapGrid::new(dem, cfg.spacing);
         let maps = FloodMaps::new(&grid, cfg.spacing, cfg.min_particles, cfg.arrival_depth_m);
-        let front = cfg
-            .front
-            .as_ref()
-            .map(|f| FrontAlongPath::new(&grid, &f.path, f.bin_m, f.min_particles, f.interval_s));
+        let front = cfg.front.as_ref().map(|f| {
+            FrontAlongPath::new(&grid, &f.path, f.bin_m, f.min_particles, f.interval_s)
+                .with_dam(f.dam.clone())
+        });
         let mut points = cfg.gauges.clone();
         for set in &cfg.observations {
             for p in set.gauge_points() {
