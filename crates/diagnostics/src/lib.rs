@@ -283,7 +283,9 @@ impl Diagnostics {
                 source,
             })?;
         }
-        files.extend(self.write_maps(&maps_dir)?);
+        let dem = self.grid.dem();
+        let shade = plot::hillshade(dem.values(), dem.cols(), dem.rows(), dem.cell_size().0);
+        files.extend(self.write_maps(&maps_dir, &shade)?);
         if let Some(f) = &self.front {
             files.push(write_text(&out.join("front.csv"), &f.csv())?);
             let along: Vec<(f64, f64)> = f
@@ -328,7 +330,7 @@ impl Diagnostics {
             files.push(write_text(&out.join("comparison.csv"), &comparison.csv())?);
             files.push(self.plot_levels(&plots_dir, &comparison)?);
         }
-        files.extend(self.write_snapshots(&plots_dir)?);
+        files.extend(self.write_snapshots(&plots_dir, &shade)?);
         let front = self.front.as_ref().map(|f| {
             let pts: Vec<((f64, f64), f64)> = f.vertices().collect();
             let last = f.samples.last();
@@ -351,7 +353,6 @@ impl Diagnostics {
                 reached_path_end_s: self.reached_end,
             }
         });
-        let dem = self.grid.dem();
         Ok(DiagnosticsSummary {
             map_grid: MapGridSummary {
                 cols: dem.cols(),
@@ -389,9 +390,7 @@ impl Diagnostics {
         }
     }
 
-    fn write_maps(&self, dir: &Path) -> Result<Vec<PathBuf>, DiagnosticsError> {
-        let dem = self.grid.dem();
-        let shade = plot::hillshade(dem.values(), dem.cols(), dem.rows(), dem.cell_size().0);
+    fn write_maps(&self, dir: &Path, shade: &[f64]) -> Result<Vec<PathBuf>, DiagnosticsError> {
         let mut files = Vec::new();
         let maps: [(&str, Vec<f64>, &str, &str); 3] = [
             (
@@ -417,16 +416,14 @@ impl Diagnostics {
             let tif = dir.join(format!("{name}.tif"));
             self.grid.write_geotiff(&tif, &values)?;
             let png = dir.join(format!("{name}.png"));
-            plot::raster_map(&png, title, unit, &self.raster(&values, Some(&shade)), None)?;
+            plot::raster_map(&png, title, unit, &self.raster(&values, Some(shade)), None)?;
             files.push(tif);
             files.push(png);
         }
         Ok(files)
     }
 
-    fn write_snapshots(&self, dir: &Path) -> Result<Vec<PathBuf>, DiagnosticsError> {
-        let dem = self.grid.dem();
-        let shade = plot::hillshade(dem.values(), dem.cols(), dem.rows(), dem.cell_size().0);
+    fn write_snapshots(&self, dir: &Path, shade: &[f64]) -> Result<Vec<PathBuf>, DiagnosticsError> {
         let top = self
             .snapshots
             .iter()
@@ -439,7 +436,7 @@ impl Diagnostics {
                 &p,
                 &format!("Speed at t = {:.0} s (seed figure 5)", s.time),
                 "speed [m/s]",
-                Some(&self.raster(&shade, None)),
+                Some(&self.raster(shade, None)),
                 &s.points,
                 Some((0.0, top.max(1e-3))),
             )?;

@@ -79,14 +79,16 @@ impl Rates {
     }
 
     /// Replaces the boundary rates by `values` on `rated` (zero elsewhere).
-    fn set_boundary_rates(&mut self, rated: Vec<u32>, values: &[f64]) {
+    fn set_boundary_rates(&mut self, rated: &[u32], values: &[f64]) {
         for &i in &self.rated_boundary {
             self.drho_boundary[i as usize] = 0.0;
         }
         for (&i, &v) in rated.iter().zip(values) {
             self.drho_boundary[i as usize] = v;
         }
-        self.rated_boundary = rated;
+        // Reuses the list's allocation: this runs every step.
+        self.rated_boundary.clear();
+        self.rated_boundary.extend_from_slice(rated);
     }
 }
 
@@ -282,7 +284,7 @@ impl Simulation {
             self.rates.acc = backup.acc;
             self.rates.drho = backup.drho;
             self.rates
-                .set_boundary_rates(backup.rated_boundary, &backup.drho_rated_boundary);
+                .set_boundary_rates(&backup.rated_boundary, &backup.drho_rated_boundary);
             self.time = backup.time;
             self.mass_outflow = backup.mass_outflow;
             self.particles_outflow = backup.particles_outflow;
@@ -492,8 +494,8 @@ impl Simulation {
         let interactions = momentum::fluid_accelerations(&sets, &terms, &mut self.rates.acc);
         self.times.forces += t.elapsed();
         let t = Instant::now();
-        let active = self.grid.active_boundary.clone();
-        self.rates.set_boundary_rates(active, &boundary_rates);
+        self.rates
+            .set_boundary_rates(&self.grid.active_boundary, &boundary_rates);
         self.times.density_rate += t.elapsed();
         interactions
     }
