@@ -90,9 +90,10 @@ fn out_of_range_values_name_the_field_and_the_range() {
         err.contains("scheme.h_over_dx = 7") && err.contains("[1, 3]"),
         "{err}"
     );
-    let (code, err) = run_into(&case, &out, &["--set", "scene.spacing_m=0.03"]);
+    // 0.1 m across at 0.07 m: one cell of 0.1 m would stretch the spacing by 43 %.
+    let (code, err) = run_into(&case, &out, &["--set", "scene.spacing_m=0.07"]);
     assert_eq!(code, 2);
-    assert!(err.contains("whole number of spacings"), "{err}");
+    assert!(err.contains("whole cells within 12.5 %"), "{err}");
     let (code, err) = run_into(&case, &out, &["--set", "scene.jitter=0.7"]);
     assert_eq!(code, 2);
     assert!(
@@ -272,4 +273,57 @@ fn h5part_frames_need_the_hdf5_feature() {
         assert_eq!(code, 2, "{err}");
         assert!(err.contains("--features hdf5"), "{err}");
     }
+}
+
+/// A tank whose sizes are not whole spacings, with a box standing in it and
+/// probes: the lattices fit the geometry exactly (the mass is the water's),
+/// the box stops the bore (nothing enters it), the pressure on its face
+/// rises when the water arrives and the gauge in the reservoir starts at the
+/// water's depth.
+#[test]
+fn a_box_obstacle_and_probes_in_a_tank_of_any_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(
+        dir.path(),
+        r#"Case(
+    name: "box",
+    scene: tank((
+        spacing_m: 0.03,
+        interior_min: (0.0, 0.0, 0.0),
+        interior_max: (0.82, 0.2, 0.4),
+        water: [(min: (0.0, 0.0, 0.0), max: (0.25, 0.2, 0.22))],
+        obstacles: [(min: (0.5, 0.04, 0.0), max: (0.56, 0.16, 0.065))],
+    )),
+    run: (end_time_s: 0.45),
+    output: (format: [csv], interval_s: 1.0),
+    probes: (interval_s: 0.005, points: [
+        (name: "P", kind: pressure, at: (0.5, 0.1, 0.02), normal: (-1.0, 0.0, 0.0)),
+        (name: "H", kind: level, at: (0.1, 0.1, 0.0)),
+    ]),
+)"#,
+    );
+    let out = dir.path().join("o");
+    let s = common::run_case(&case, &out, &[]);
+    // 0.25 x 0.2 x 0.22 m of water at 1000 kg/m3; the hydrostatic density adds
+    // 0.25 %. A lattice of whole 0.03 m cells would hold 3.8 % less.
+    let mass = s["mass_initial_kg"].as_f64().unwrap();
+    assert!(
+        (mass / (0.25 * 0.2 * 0.22 * 1000.0) - 1.0).abs() < 5e-3,
+        "{mass}"
+    );
+    assert_eq!(s["particles_inside_walls_max"], 0);
+    let (header, rows) = common::read_csv(&out.join("probes.csv"));
+    assert_eq!(header, ["time_s", "P", "H"]);
+    assert!(
+        (rows[0][2] - 0.22).abs() <= 0.03,
+        "initial level {}",
+        rows[0][2]
+    );
+    assert_eq!(rows[0][1], 0.0, "the face is dry at the start");
+    let wet = rows.iter().find(|r| r[1] > 500.0).map(|r| r[0]);
+    // The bore covers 0.25 m in ~0.15 s (a Ritter front at sqrt(g h) ~ 1.5 m/s is faster).
+    assert!(
+        wet.is_some_and(|t| t > 0.05 && t < 0.4),
+        "impact at {wet:?}"
+    );
 }

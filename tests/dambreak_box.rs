@@ -19,6 +19,12 @@ const TARGET: f64 = 0.10;
 const REGRESSION_GUARD: f64 = 0.22;
 
 #[test]
+// Tank physics reads and writes nothing the I/O features change: the default
+// pass runs it, the all-features pass (CI's second) need not run it again.
+#[cfg_attr(
+    all(feature = "gdal", feature = "hdf5"),
+    ignore = "tank physics, run by the default build's tests"
+)]
 fn surge_front_matches_the_experiments() {
     let Some(data) = common::data_root_or_skip("surge_front_matches_the_experiments") else {
         return;

@@ -4,6 +4,12 @@
 mod common;
 
 #[test]
+// Tank physics reads and writes nothing the I/O features change: the default
+// pass runs it, the all-features pass (CI's second) need not run it again.
+#[cfg_attr(
+    all(feature = "gdal", feature = "hdf5"),
+    ignore = "tank physics, run by the default build's tests"
+)]
 fn tank_at_rest_stays_hydrostatic() {
     let out = tempfile::tempdir().unwrap();
     let s = common::run_case(&common::case("hydrostatic.ron"), out.path(), &[]);
@@ -24,6 +30,12 @@ fn tank_at_rest_stays_hydrostatic() {
         vmax < limit,
         "largest speed {vmax} m/s >= 1 % of sqrt(g H) = {limit}"
     );
+
+    // The energy budget (kinetic + potential + elastic + dissipated + diffused)
+    // closes at rest: measured 3e-9 of m g H over 8 s.
+    let drift = s["energy_budget_drift"].as_f64().unwrap();
+    assert!(drift.abs() < 1e-6, "energy budget drift {drift:e} of m g H");
+    assert!(s["energy_dissipated_j"].as_f64().unwrap() >= 0.0);
 
     // The last frame: mean pressure of each lattice layer against rho0 g d,
     // with d measured from the free surface half a spacing above the top layer.

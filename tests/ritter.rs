@@ -6,6 +6,12 @@ mod common;
 use dambreak_io::ritter::{DEPTH_RMS_TOLERANCE, FRONT_TOLERANCE, compare};
 
 #[test]
+// Tank physics reads and writes nothing the I/O features change: the default
+// pass runs it, the all-features pass (CI's second) need not run it again.
+#[cfg_attr(
+    all(feature = "gdal", feature = "hdf5"),
+    ignore = "tank physics, run by the default build's tests"
+)]
 fn depth_profile_and_front_follow_ritter() {
     let out = tempfile::tempdir().unwrap();
     let s = common::run_case(&common::case("ritter.ron"), out.path(), &[]);

@@ -1,17 +1,29 @@
 //! The box dam break against Martin & Moyce (1952) and Koshizuka & Oka (1996).
 
+use crate::Ctx;
 use crate::runner::{root, run};
 use dambreak_io::reference::{interpolate, max_relative_error, read_curve};
-use std::path::Path;
+
+/// The experiments and their files in the data bundle.
+pub const REFS: [(&str, &str); 3] = [
+    (
+        "Martin & Moyce 1952, a = 1.125 in",
+        "experiments/martin_moyce_1952/martin_moyce_1952_a1.125in_n2_2.csv",
+    ),
+    (
+        "Martin & Moyce 1952, a = 2.25 in",
+        "experiments/martin_moyce_1952/martin_moyce_1952_a2.25in_n2_2.csv",
+    ),
+    (
+        "Koshizuka & Oka 1996",
+        "experiments/koshizuka_oka_1996/koshizuka_oka_1996_front.csv",
+    ),
+];
 
 /// The box dam break against Martin & Moyce (1952) and Koshizuka & Oka (1996).
-pub fn validate(
-    bin: &Path,
-    out_dir: &Path,
-    quick: bool,
-    data: &Path,
-    report: &mut String,
-) -> Result<bool, String> {
+pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
+    let (bin, out_dir, quick) = (ctx.bin, ctx.out, ctx.quick);
+    let data = ctx.data.ok_or("needs the data bundle")?;
     const TARGET: f64 = 0.10; // issue #2: within 10 % for 1 <= T <= 3
     let out = out_dir.join("dambreak-box");
     let until = if quick { "0.75" } else { "1.0" };
@@ -27,20 +39,6 @@ pub fn validate(
         .iter()
         .map(|&(t, x)| (t * (2.0 * g / a).sqrt(), x / a))
         .collect();
-    let refs = [
-        (
-            "Martin & Moyce 1952, a = 1.125 in",
-            "experiments/martin_moyce_1952/martin_moyce_1952_a1.125in_n2_2.csv",
-        ),
-        (
-            "Martin & Moyce 1952, a = 2.25 in",
-            "experiments/martin_moyce_1952/martin_moyce_1952_a2.25in_n2_2.csv",
-        ),
-        (
-            "Koshizuka & Oka 1996",
-            "experiments/koshizuka_oka_1996/koshizuka_oka_1996_front.csv",
-        ),
-    ];
     report.push_str(&format!(
         "## dambreak-box: surge front against the experiments\n\n{} fluid + {} boundary particles, dx = {} m, h/dx = {:.2}, {} steps in {:.1} s wall ({:.3e} particle-steps/s, {:.3e} interactions/s, {} threads).\n\n",
         summary["fluid_particles"], summary["boundary_particles"], summary["spacing_m"], summary["h_over_dx"].as_f64().unwrap_or(0.0),
@@ -53,7 +51,7 @@ pub fn validate(
     let mut all_met = true;
     let mut table = String::from("\n| T | Z (ours) |");
     let mut curves = Vec::new();
-    for (name, file) in refs {
+    for (name, file) in REFS {
         let reference = read_curve(&data.join(file))?;
         let (err, at, _) =
             max_relative_error(&sim, &reference, 1.0, 3.0).ok_or("the run does not cover T = 3")?;

@@ -9,12 +9,16 @@
 //! (SPHERIC test 2, sweeps of run time against error, Malpasset).
 
 mod box_front;
+mod malpasset;
 mod ritter;
 mod runner;
+mod spheric;
 mod stability;
+mod sweep;
+mod terrain_resolution;
 
 use dambreak_io::reference::data_root;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 struct Args {
@@ -23,7 +27,65 @@ struct Args {
     out: PathBuf,
 }
 
-const CASES: [&str; 3] = ["dambreak-box", "ritter", "stability"];
+/// What a case needs to run: the release binary, where to write, quick or
+/// full, and the data bundle (absent on a machine without it).
+pub struct Ctx<'a> {
+    pub bin: &'a Path,
+    pub out: &'a Path,
+    pub quick: bool,
+    pub data: Option<&'a Path>,
+}
+
+/// A validation case: appends its section to the report and says whether it
+/// met its tolerances. `needs_data` cases are skipped, saying so, without the
+/// bundle.
+struct Case {
+    name: &'static str,
+    needs_data: bool,
+    validate: fn(&Ctx, &mut String) -> Result<bool, String>,
+}
+
+const CASES: &[Case] = &[
+    Case {
+        name: "dambreak-box",
+        needs_data: true,
+        validate: box_front::validate,
+    },
+    Case {
+        name: "ritter",
+        needs_data: false,
+        validate: ritter::validate,
+    },
+    Case {
+        name: "spheric",
+        needs_data: true,
+        validate: spheric::validate,
+    },
+    Case {
+        name: "stability",
+        needs_data: false,
+        validate: stability::validate,
+    },
+    Case {
+        name: "sweep",
+        needs_data: true,
+        validate: sweep::validate,
+    },
+    Case {
+        name: "terrain-resolution",
+        needs_data: false,
+        validate: terrain_resolution::validate,
+    },
+    Case {
+        name: "malpasset",
+        needs_data: true,
+        validate: malpasset::validate,
+    },
+];
+
+fn case_names() -> Vec<&'static str> {
+    CASES.iter().map(|c| c.name).collect()
+}
 
 fn parse_args() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
@@ -45,8 +107,8 @@ fn parse_args() -> Result<Args, String> {
             "--quick" => args.quick = true,
             "--only" => {
                 let name = it.next().ok_or("--only needs a case name")?;
-                if !CASES.contains(&name.as_str()) {
-                    return Err(format!("--only {name}: expected one of {CASES:?}"));
+                if !case_names().contains(&name.as_str()) {
+                    return Err(format!("--only {name}: expected one of {:?}", case_names()));
                 }
                 args.only = Some(name);
             }
@@ -65,12 +127,12 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let Some(data) = data_root(&runner::root()) else {
+    let data = data_root(&runner::root());
+    if data.is_none() {
         eprintln!(
-            "error: the reference data bundle is missing: set DAMBREAK_DATA or place it at ../shared/data"
+            "warning: the reference data bundle is missing (set DAMBREAK_DATA or place it at ../shared/data): the cases that compare with measured data are SKIPPED"
         );
-        return ExitCode::from(2);
-    };
+    }
     if let Err(e) = std::fs::create_dir_all(&args.out) {
         eprintln!("error: {}: {e}", args.out.display());
         return ExitCode::from(2);
@@ -86,18 +148,28 @@ fn main() -> ExitCode {
         "# dambreak validation report ({})\n\n",
         if args.quick { "quick" } else { "full" }
     );
+    let ctx = Ctx {
+        bin: &bin,
+        out: &args.out,
+        quick: args.quick,
+        data: data.as_deref(),
+    };
     let mut ok = true;
-    for name in CASES {
+    for case in CASES {
+        let name = case.name;
         if args.only.as_deref().is_some_and(|n| n != name) {
+            continue;
+        }
+        if case.needs_data && data.is_none() {
+            eprintln!("validate: {name} SKIPPED: it needs the reference data bundle");
+            report.push_str(&format!(
+                "## {name}\n\nSKIPPED: the reference data bundle is missing (set DAMBREAK_DATA).\n\n"
+            ));
             continue;
         }
         let started = std::time::Instant::now();
         eprintln!("validate: {name} ...");
-        let result = match name {
-            "dambreak-box" => box_front::validate(&bin, &args.out, args.quick, &data, &mut report),
-            "ritter" => ritter::validate(&bin, &args.out, args.quick, &mut report),
-            _ => stability::validate(&bin, &args.out, args.quick, &mut report),
-        };
+        let result = (case.validate)(&ctx, &mut report);
         match result {
             Ok(met) => ok &= met,
             Err(e) => {

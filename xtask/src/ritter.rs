@@ -2,20 +2,16 @@
 //! (`dambreak_io::ritter` holds the solution, the comparison and the
 //! tolerances with their reasons; `tests/ritter.rs` runs the same check).
 
+use crate::Ctx;
 use crate::runner::{Outcome, frames, mark, read_frame, root, run};
 use dambreak_io::ritter::{self, DEPTH_RMS_TOLERANCE, FRONT_TOLERANCE};
-use std::path::Path;
 
 const H0: f64 = 0.2;
 const G: f64 = 9.81;
 const WIDTH: f64 = 0.2;
 
-pub fn validate(
-    bin: &Path,
-    out_dir: &Path,
-    quick: bool,
-    report: &mut String,
-) -> Result<bool, String> {
+pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
+    let (bin, out_dir, quick) = (ctx.bin, ctx.out, ctx.quick);
     let dx = if quick { 0.02 } else { 0.01 };
     let case = root().join("cases/ritter.ron");
     let out = out_dir.join(format!("ritter-dx{dx}"));

@@ -1,11 +1,40 @@
 //! Stability stress tests: each reports a number and has a pass line.
 
+use crate::Ctx;
 use crate::runner::{Outcome, frames, mark, read_frame, root, run};
 use std::path::Path;
 
 /// The shipped acoustic factor must be at most this share of the largest stable one.
 const CFL_SAFETY: f64 = 0.5;
 const SHIPPED_CFL: f64 = 0.2;
+
+/// Long run, "no growth of the kinetic energy": the largest kinetic energy
+/// over the frames of the last tenth of the run must not exceed the largest
+/// over the second tenth. The first tenth is the settling of the start
+/// lattice (the hydrostatic densities are not exactly the discrete
+/// equilibrium, and the release shows as a kinetic-energy peak in the first
+/// half second that viscosity then damps); maxima over windows, not single
+/// frames, so that the phase of an oscillation at the frame times cannot pass
+/// or fail the test.
+const SETTLING_SHARE: f64 = 0.1;
+/// ... and the largest speed after the settling must stay below this share of
+/// sqrt(g H): a tank at rest must stay at rest (the case file's own bound).
+const LONG_RUN_SPEED_SHARE: f64 = 0.01;
+/// Frame interval of the long run [s]: a few frames per sloshing period.
+const LONG_RUN_FRAME_S: f64 = 0.25;
+
+/// Energy budget, |drift| of kinetic + potential + elastic + dissipated +
+/// diffused (+ removed) relative to m g H. The semi-discrete equations
+/// conserve it exactly (the continuity and pressure terms exchange elastic and
+/// kinetic energy pair by pair, walls included) but for the dynamic
+/// boundary's clamp at rho0 (walls never pull: their elastic energy below rho0
+/// is dropped, not returned); what remains is the time integration's error,
+/// second order in dt, largest at a violent impact. Measured (quick): 3e-9 at
+/// rest over 20,000 steps, 6e-6 for the impact; the lines leave a factor of
+/// about 300 and 15, and still catch a missing term (viscosity or diffusion
+/// alone take 3e-6 and 3e-2 of m g H there).
+const BUDGET_DRIFT_AT_REST: f64 = 1e-6;
+const BUDGET_DRIFT_VIOLENT: f64 = 1e-4;
 
 struct Row {
     name: &'static str,
@@ -14,20 +43,22 @@ struct Row {
     pass: bool,
 }
 
-pub fn validate(
-    bin: &Path,
-    out_dir: &Path,
-    quick: bool,
-    report: &mut String,
-) -> Result<bool, String> {
+pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
+    let (bin, out_dir, quick) = (ctx.bin, ctx.out, ctx.quick);
     let mut rows = Vec::new();
     let mut balances = Vec::new();
     rows.push(cfl_sweep(bin, out_dir, &mut balances)?);
-    rows.push(violent_impact(bin, out_dir, quick, &mut balances)?);
+    let mut energy = Vec::new();
+    rows.push(violent_impact(
+        bin,
+        out_dir,
+        quick,
+        &mut balances,
+        &mut energy,
+    )?);
     rows.push(perturbed_start(bin, out_dir, &mut balances)?);
     rows.push(steep_terrain(bin, out_dir, &mut balances)?);
-    let (long, energy) = long_run(bin, out_dir, quick, &mut balances)?;
-    rows.push(long);
+    rows.push(long_run(bin, out_dir, quick, &mut balances, &mut energy)?);
     let worst = balances.iter().fold(0.0f64, |m, b: &f64| m.max(b.abs()));
     rows.push(Row {
         name: "conservation: mass",
@@ -35,7 +66,7 @@ pub fn validate(
         pass_line: "< 1e-12 (exact to rounding)".into(),
         pass: worst < 1e-12,
     });
-    rows.push(energy);
+    rows.extend(energy);
     report.push_str(
         "## stability stress tests\n\n| test | measured | pass line | |\n|---|---|---|---|\n",
     );
@@ -50,7 +81,17 @@ pub fn validate(
             mark(r.pass)
         ));
     }
-    report.push_str("\nNot yet: the energy budget with the viscous dissipation tracked on its own (only kinetic + potential are tracked; their drop is what viscosity, walls and outflow took).\n\n");
+    report.push_str(
+        "\nEnergy budget: kinetic + potential + elastic (sum m e(rho), e the Tait closed form, fluid and \
+         boundary particles) + dissipated (viscous power sum m v . a_visc, physical and artificial, integrated over \
+         the steps) + diffused (density diffusion's elastic power) + removed (outflow, sink); `summary.json` gives each \
+         (`energy_*`). Its drift is not zero: the dynamic boundary's clamp at rho0 drops the walls' elastic energy \
+         below rho0, and the time integration is exact only to second order in dt.\n\n\
+         Long run: with the shipped scheme (delta preset) the start lattice does not come to rest. A particle-scale \
+         horizontal zig-zag mode in the middle of the column grows (kinetic energy 2.3e-5 J at 1 s, 3.6e-4 J at 8 s); \
+         the same run with density diffusion off decays to 1e-7 J, and halving dt does not change it, so the term \
+         drives it. Not fixed yet.\n\n",
+    );
     Ok(all)
 }
 
@@ -100,6 +141,7 @@ fn violent_impact(
     out_dir: &Path,
     quick: bool,
     balances: &mut Vec<f64>,
+    energy: &mut Vec<Row>,
 ) -> Result<Row, String> {
     let case = root().join("cases/dambreak-box.ron");
     let out = out_dir.join("impact");
@@ -130,6 +172,11 @@ fn violent_impact(
     let rho_g_h = 1000.0 * 9.81 * 2.0;
     let escaped = o.u("particles_outflow");
     let leaked = o.u("particles_inside_walls_max");
+    energy.push(budget_row(
+        "conservation: energy budget (violent impact above, walls, to 1.2 s)",
+        &o,
+        BUDGET_DRIFT_VIOLENT,
+    ));
     Ok(Row {
         name: "violent impact: column of 2 m hitting the wall 1 m away (walls 6 m high), to 1.2 s",
         number: format!(
@@ -238,19 +285,57 @@ fn steep_terrain(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<
     })
 }
 
+/// The drift of the energy budget of one run against m g H, with its parts.
+fn budget_row(name: &'static str, o: &Outcome, limit: f64) -> Row {
+    let drift = o.f("energy_budget_drift");
+    let mgh = o.f("mass_initial_kg") * 9.81 * o.f("drop_height_m");
+    let share = |k: &str| o.f(k) / mgh;
+    let mechanical = (o.f("energy_final_j") - o.f("energy_initial_j")) / mgh;
+    Row {
+        name,
+        number: format!(
+            "drift {drift:+.2e} of m g H; of m g H: kinetic + potential changed {mechanical:+.2e}, \
+             elastic {:.2e} -> {:.2e}, dissipated {:.2e} (artificial {:.2e}), diffused {:+.2e}",
+            share("energy_elastic_initial_j"),
+            share("energy_elastic_final_j"),
+            share("energy_dissipated_j"),
+            share("energy_dissipated_artificial_j"),
+            share("energy_density_diffusion_j"),
+        ),
+        pass_line: format!("|drift| < {limit:.0e}"),
+        pass: drift.is_finite() && drift.abs() < limit,
+    }
+}
+
+/// The largest of `f` over the series entries with t in [lo, hi].
+fn window_max(
+    series: &[(f64, f64, f64, f64, f64)],
+    lo: f64,
+    hi: f64,
+    f: fn(&(f64, f64, f64, f64, f64)) -> f64,
+) -> f64 {
+    series
+        .iter()
+        .filter(|s| s.0 >= lo - 1e-9 && s.0 <= hi + 1e-9)
+        .map(f)
+        .fold(f64::NAN, f64::max)
+}
+
 /// The hydrostatic tank for 20,000 steps (quick) or 100,000: kinetic energy,
-/// pressure error and particle disorder per frame.
+/// top speed, pressure error and particle disorder per frame.
 fn long_run(
     bin: &Path,
     out_dir: &Path,
     quick: bool,
     balances: &mut Vec<f64>,
-) -> Result<(Row, Row), String> {
+    energy: &mut Vec<Row>,
+) -> Result<Row, String> {
     let case = root().join("cases/hydrostatic.ron");
     let out = out_dir.join("long");
     let steps = if quick { 20_000 } else { 100_000 };
     let set = format!("run.max_steps={steps}");
-    let o = run(bin, &case, &out, &["--set", &set])?;
+    let interval = format!("output.interval_s={LONG_RUN_FRAME_S}");
+    let o = run(bin, &case, &out, &["--set", &set, "--set", &interval])?;
     balances.push(o.f("mass_balance_relative_error"));
     let (dx, rho0, g, depth) = (0.05f64, 1000.0f64, 9.81f64, 1.0f64);
     let mass = rho0 * dx.powi(3);
@@ -296,18 +381,21 @@ fn long_run(
             .map(|d| (d - dx).abs() / dx)
             .sum::<f64>()
             / rows.len().max(1) as f64;
-        series.push((t, ke, perr, nn));
+        let vmax = rows
+            .iter()
+            .map(|r| (r[3] * r[3] + r[4] * r[4] + r[5] * r[5]).sqrt())
+            .fold(0.0f64, f64::max);
+        series.push((t, ke, perr, nn, vmax));
     }
-    let early = series
-        .iter()
-        .skip(1)
-        .take(2)
-        .map(|s| s.1)
-        .fold(0.0f64, f64::max);
-    let late = series.last().map(|s| s.1).unwrap_or(f64::NAN);
+    let end = o.f("sim_time_s");
+    let settled = SETTLING_SHARE * end;
+    let early = window_max(&series, settled, 2.0 * settled, |s| s.1);
+    let late = window_max(&series, end - settled, end, |s| s.1);
+    let top_speed = window_max(&series, settled, end, |s| s.4);
+    let speed_limit = LONG_RUN_SPEED_SHARE * (g * depth).sqrt();
     let perr = series.iter().skip(1).map(|s| s.2).fold(0.0f64, f64::max);
     let disorder = series.iter().map(|s| s.3).fold(0.0f64, f64::max);
-    let pass = o.ok && late <= early.max(1e-12) && perr <= 0.03 && disorder <= 0.1;
+    let pass = o.ok && late <= early && top_speed < speed_limit && perr <= 0.03 && disorder <= 0.1;
     let long = Row {
         name: if quick {
             "long run: hydrostatic tank, 20,000 steps (full: 100,000)"
@@ -315,24 +403,33 @@ fn long_run(
             "long run: hydrostatic tank, 100,000 steps"
         },
         number: format!(
-            "{} to t = {:.2} s; kinetic energy {early:.2e} J early, {late:.2e} J at the end; pressure error <= {:.2} %; disorder <= {:.1} % of dx",
+            "{} to t = {end:.2} s ({}); largest kinetic energy {early:.2e} J over t = {settled:.2}..{:.2} s, {late:.2e} J over the last tenth; top speed after settling {top_speed:.2e} m/s; pressure error <= {:.2} %; disorder <= {:.1} % of dx",
             o.summary["status"],
-            o.f("sim_time_s"),
+            scheme_note(&o),
+            2.0 * settled,
             perr * 100.0,
             disorder * 100.0
         ),
-        pass_line:
-            "no growth of kinetic energy (end <= early), pressure error <= 3 %, disorder <= 10 %"
-                .into(),
+        pass_line: format!(
+            "no growth of kinetic energy (largest over the last tenth <= largest over the second tenth; the first tenth is settling), top speed < {speed_limit:.3} m/s (1 % of sqrt(g H)), pressure error <= 3 %, disorder <= 10 %"
+        ),
         pass,
     };
-    let m_total = o.f("mass_initial_kg");
-    let drift = (o.f("energy_final_j") - o.f("energy_initial_j")) / (m_total * g * depth);
-    let energy = Row {
-        name: "conservation: energy (hydrostatic tank, kinetic + potential)",
-        number: format!("drift {drift:+.2e} of m g H over the run"),
-        pass_line: "|drift| < 1e-3 (at rest, nothing should change)".into(),
-        pass: drift.abs() < 1e-3,
-    };
-    Ok((long, energy))
+    energy.push(budget_row(
+        "conservation: energy budget (hydrostatic tank above, at rest)",
+        &o,
+        BUDGET_DRIFT_AT_REST,
+    ));
+    Ok(long)
+}
+
+/// The scheme the run used, as the summary records it (kernel, delta, alpha).
+fn scheme_note(o: &Outcome) -> String {
+    let s = &o.summary["scheme"];
+    format!(
+        "{}, delta {}, alpha {}",
+        s["kernel"].as_str().unwrap_or("?"),
+        s["density_diffusion"],
+        s["artificial_viscosity"]
+    )
 }

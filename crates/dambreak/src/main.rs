@@ -4,6 +4,7 @@
 mod check;
 mod flood;
 mod front;
+mod probes;
 mod run;
 mod scene;
 mod terrain_cmd;

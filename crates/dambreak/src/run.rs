@@ -95,10 +95,29 @@ struct Summary<'a> {
     energy_initial_j: f64,
     energy_final_j: f64,
     kinetic_energy_final_j: f64,
+    /// Elastic (compressional) energy sum m e(rho) of fluid and walls [J].
+    energy_elastic_initial_j: f64,
+    energy_elastic_final_j: f64,
+    /// Dissipated by the viscous term over the run (physical + artificial) [J].
+    energy_dissipated_j: f64,
+    /// The artificial viscosity's part of it [J].
+    energy_dissipated_artificial_j: f64,
+    /// Taken by density diffusion over the run (either sign) [J].
+    energy_density_diffusion_j: f64,
+    /// Kinetic + potential + elastic energy of the fluid that left (outflow, sink) [J].
+    energy_removed_j: f64,
+    /// Kinetic + potential + elastic + dissipated + diffusion + removed [J].
+    energy_budget_initial_j: f64,
+    energy_budget_final_j: f64,
+    /// (budget final - initial) / (m g H), H the drop height.
+    energy_budget_drift: f64,
     /// Largest fluid pressure at the end of any step [Pa].
     max_pressure_pa: f64,
     frames: usize,
     front_final_m: Option<f64>,
+    /// Each probe's largest value over the run (Pa or m), by name.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    probe_maxima: Option<Vec<(String, f64)>>,
     /// Peak resident memory of the process [bytes] (Linux; null elsewhere).
     peak_rss_bytes: Option<u64>,
     /// Map coordinates = solver coordinates + this; frames are written in map coordinates.
@@ -138,6 +157,7 @@ fn prepare_output_dir(out: &Path, overwrite: bool) -> Result<(), RunError> {
             "gauges_summary.csv",
             "comparison.csv",
             "particles.h5part",
+            "probes.csv",
         ] {
             let p = out.join(stale);
             let r = if p.is_dir() {
@@ -297,6 +317,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     }
     prepare_output_dir(&opts.out, opts.overwrite)?;
     let energy_initial = sim.kinetic_energy() + sim.potential_energy();
+    let budget_initial = sim.energy_budget();
     let mut max_rho = dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho[i]);
     let frames_dir = opts.out.join("frames");
     let end = opts.until.unwrap_or(case.run.end_time_s);
@@ -313,6 +334,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             &sim.boundary().rho,
         )?;
     }
+    let mut probes = crate::probes::build(case, spacing, sim.params().h, &offset);
     let mut front = case.front.as_ref().map(|p| {
         FrontTracker::new(
             front_origin,
@@ -348,6 +370,11 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         let t = sim.time();
         if let Some(fr) = front.as_mut() {
             fr.sample(t, &sim.fluid().pos);
+        }
+        if let Some(pr) = probes.as_mut() {
+            let o = Instant::now();
+            crate::probes::sample(pr, &sim);
+            diagnostics_time += o.elapsed();
         }
         if let Some(d) = flood.as_mut() {
             let o = Instant::now();
@@ -457,6 +484,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     if let Some(fr) = &front {
         write_text(&opts.out.join("front.csv"), &fr.csv())?;
     }
+    if let Some(pr) = &probes {
+        write_text(&opts.out.join("probes.csv"), &pr.csv())?;
+    }
     let diagnostics = match &flood {
         Some(d) => Some(d.finish(&opts.out).map_err(RunError::Diagnostics)?),
         None => None,
@@ -469,6 +499,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         sim.mass_outflow(),
         sim.mass_sink(),
     );
+    let budget_final = sim.energy_budget();
     let summary = Summary {
         case: &case.name,
         description: &case.description,
@@ -512,9 +543,20 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         energy_initial_j: energy_initial,
         energy_final_j: sim.kinetic_energy() + sim.potential_energy(),
         kinetic_energy_final_j: sim.kinetic_energy(),
+        energy_elastic_initial_j: budget_initial.elastic_fluid + budget_initial.elastic_boundary,
+        energy_elastic_final_j: budget_final.elastic_fluid + budget_final.elastic_boundary,
+        energy_dissipated_j: budget_final.dissipated,
+        energy_dissipated_artificial_j: budget_final.dissipated_artificial,
+        energy_density_diffusion_j: budget_final.density_diffusion,
+        energy_removed_j: budget_final.removed,
+        energy_budget_initial_j: budget_initial.total(),
+        energy_budget_final_j: budget_final.total(),
+        energy_budget_drift: (budget_final.total() - budget_initial.total())
+            / (m0 * sim.params().gravity.norm() * drop_height),
         max_pressure_pa: sim.params().eos.pressure(max_rho),
         frames: frame_no,
         front_final_m: front.as_ref().and_then(|f| f.samples.last().map(|s| s.1)),
+        probe_maxima: probes.as_ref().map(|p| p.maxima()),
         peak_rss_bytes: peak_rss_bytes(),
         local_origin: [offset.x, offset.y, offset.z],
         terrain: terrain_report,

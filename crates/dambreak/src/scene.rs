@@ -105,11 +105,18 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     let params = scheme_params(case, dx, sound_speed(case, drop_height)?);
     let eos = params.eos;
 
+    // Each block and the tank interior get the lattice that fits them exactly
+    // (validated: within setup::MAX_STRETCH of dx).
+    let fitted = |lo: Vec3, hi: Vec3, what: &str| {
+        setup::FittedLattice::new(lo, hi, dx)
+            .ok_or_else(|| format!("{what} {lo:?}..{hi:?} does not fit the {dx} m spacing"))
+    };
     let mut fluid = FluidParticles::default();
     for block in &tank.water {
         let (lo, hi) = (v(block.min), v(block.max));
         let surface = hi.z;
-        fluid.push_lattice(&setup::lattice_box(lo, hi, dx), dx, |p| {
+        let lattice = fitted(lo, hi, "water block")?;
+        fluid.push_with_volume(&lattice.points(), lattice.cell_volume(), |p| {
             setup::hydrostatic_density(&eos, g, surface - p.z)
         });
     }
@@ -120,11 +127,19 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         .boundary_layers
         .unwrap_or_else(|| setup::layers_for_support(2.0 * h, dx));
     let mut boundary = BoundaryParticles::default();
-    boundary.push_lattice(
-        &setup::tank_walls(inner_min, inner_max, dx, layers),
-        dx,
+    let interior = fitted(inner_min, inner_max, "tank interior")?;
+    boundary.push_with_volume(
+        &interior.tank_walls(layers),
+        interior.cell_volume(),
         eos.rho0,
     );
+    let mut obstacles = Vec::new();
+    for ob in &tank.obstacles {
+        let (lo, hi) = (v(ob.min), v(ob.max));
+        let lattice = fitted(lo, hi, "obstacle")?;
+        boundary.push_with_volume(&lattice.shell(layers), lattice.cell_volume(), eos.rho0);
+        obstacles.push((lo, hi));
+    }
 
     let margin = (layers + 2) as f64 * dx;
     let headroom = tank.headroom_m.unwrap_or(inner_max.z - inner_min.z);
@@ -136,11 +151,16 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
             inner_max.z + headroom.max(margin),
         ),
     };
-    let solid = Arc::new(TankWalls {
+    let walls = TankWalls {
         inner_min,
         inner_max,
-        thickness: layers as f64 * dx,
-    });
+        thickness: layers as f64 * interior.spacing.min(),
+    };
+    let solid: Arc<dyn Solid> = if obstacles.is_empty() {
+        Arc::new(walls)
+    } else {
+        Arc::new(WallsAndObstacles { walls, obstacles })
+    };
     Ok(Built {
         params,
         fluid,
@@ -155,6 +175,23 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         terrain: None,
         ground: None,
     })
+}
+
+/// A tank's walls and the solid boxes standing in it: fluid inside either has
+/// leaked through the boundary.
+struct WallsAndObstacles {
+    walls: TankWalls,
+    obstacles: Vec<(Vec3, Vec3)>,
+}
+
+impl Solid for WallsAndObstacles {
+    fn contains(&self, p: &Vec3) -> bool {
+        self.walls.contains(p)
+            || self
+                .obstacles
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|a| p[a] > lo[a] && p[a] < hi[a]))
+    }
 }
 
 /// Moves each point by a pseudo-random offset in [-amplitude, amplitude] per

@@ -9,7 +9,9 @@
 //! - [`gauges`]: level, depth and speed at named points (`gauges.csv`,
 //!   `gauges_summary.csv`);
 //! - [`comparison`]: gauges against observations (`comparison.csv`);
-//! - [`plot`]: PNG plots, with an embedded font (no system libraries).
+//! - [`plot`]: PNG plots, with an embedded font (no system libraries);
+//! - [`probes`]: pressure sensors and wave gauges at points (`probes.csv`),
+//!   for laboratory cases such as SPHERIC test 2; tank or terrain alike.
 //!
 //! It knows nothing of the solver: a sample is the fluid's positions and
 //! velocities (solver frame plus an offset to map coordinates).
@@ -30,6 +32,7 @@ pub mod gauges;
 pub mod map_grid;
 pub mod observations;
 pub mod plot;
+pub mod probes;
 
 use comparison::{Comparison, ErrorStats, ObservationSet};
 use dambreak_terrain::polyline::Polyline;

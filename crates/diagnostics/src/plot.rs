@@ -1056,6 +1056,245 @@ fn render_scatter(
     )
 }
 
+/// One labelled point of a [`log_log_scatter`]. `marked` points (e.g. the Pareto-best
+/// settings of a sweep) are drawn filled and joined by a line in order of x.
+#[derive(Debug, Clone, Copy)]
+pub struct LabelledPoint<'a> {
+    pub x: f64,
+    pub y: f64,
+    pub label: &'a str,
+    pub marked: bool,
+}
+
+/// A scatter plot on logarithmic x and y axes with a label beside every point (e.g. error
+/// against wall time of the settings of a sweep). Points that are not finite and positive
+/// cannot be placed on log axes and are left out. `marked_label` and `other_label` name
+/// the marked and unmarked points in the legend.
+pub fn log_log_scatter(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: &[LabelledPoint<'_>],
+    marked_label: &str,
+    other_label: &str,
+) -> Result<(), PlotError> {
+    use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
+    ensure_font(path)?;
+    let shown: Vec<&LabelledPoint<'_>> = points
+        .iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite() && p.x > 0.0 && p.y > 0.0)
+        .collect();
+    // A decade's margin would waste the plot; a factor 1.3 leaves room for the labels.
+    let log_range = |v: &mut dyn Iterator<Item = f64>| match finite_min_max(v) {
+        Some((lo, hi)) if hi > lo * 1.01 => (lo / 1.3, hi * 1.6),
+        Some((lo, _)) => (lo / 2.0, lo * 2.0),
+        None => (0.1, 10.0),
+    };
+    let (x0, x1) = log_range(&mut shown.iter().map(|p| p.x));
+    let (y0, y1) = log_range(&mut shown.iter().map(|p| p.y));
+    // Two significant digits, trailing zeros dropped: 0.025, 0.5, 3, 120.
+    let label = |v: &f64| {
+        let decimals = if *v >= 10.0 {
+            0
+        } else {
+            ((-v.log10()).floor() + 2.0).clamp(0.0, 8.0) as usize
+        };
+        let mut s = format!("{v:.decimals$}");
+        if s.contains('.') {
+            s = s.trim_end_matches('0').trim_end_matches('.').to_string();
+        }
+        s
+    };
+    let (canvas, ()) = with_canvas(LINE_SIZE, |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, title_font())
+            .margin(20)
+            .x_label_area_size(60)
+            .y_label_area_size(90)
+            .build_cartesian_2d(
+                (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+                (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+            )
+            .map_err(draw_err)?;
+        // Points within a few pixels of an earlier one share its label (the
+        // labels joined by " = "). Labels go beside their points where they
+        // overlap least what is placed before them (greedy, in the order
+        // given).
+        let pixel: Vec<(i32, i32)> = shown
+            .iter()
+            .map(|p| chart.backend_coord(&(p.x, p.y)))
+            .collect();
+        let mut texts: Vec<String> = shown.iter().map(|p| p.label.to_string()).collect();
+        for i in 0..shown.len() {
+            let near = (0..i).find(|&j| {
+                !texts[j].is_empty()
+                    && (pixel[i].0 - pixel[j].0).abs() <= 6
+                    && (pixel[i].1 - pixel[j].1).abs() <= 6
+            });
+            if let Some(j) = near {
+                let t = std::mem::take(&mut texts[i]);
+                texts[j] = format!("{} = {t}", texts[j]);
+            }
+        }
+        let char_w = 7.5;
+        let offsets = |w: i32| {
+            [
+                (9, -18),
+                (9, 4),
+                (9, -34),
+                (9, 20),
+                (-9 - w, -18),
+                (-9 - w, 4),
+                (9, -50),
+                (9, 36),
+            ]
+        };
+        // The markers are obstacles too (a little larger than drawn).
+        let mut placed: Vec<(i32, i32, i32, i32)> = pixel
+            .iter()
+            .map(|&(x, y)| (x - 7, y - 7, x + 7, y + 7))
+            .collect();
+        let mut label_at = Vec::with_capacity(shown.len());
+        for (&(px, py), text) in pixel.iter().zip(&texts) {
+            if text.is_empty() {
+                label_at.push((0, 0));
+                continue;
+            }
+            let w = (text.chars().count() as f64 * char_w) as i32;
+            // Pixels of overlap with what is placed; the first candidate
+            // with the least wins.
+            let overlap = |(dx, dy): (i32, i32)| -> i32 {
+                let (l, t) = (px + dx, py + dy);
+                placed
+                    .iter()
+                    .map(|&(a, b, c, d)| {
+                        (c.min(l + w) - a.max(l)).max(0) * (d.min(t + 15) - b.max(t)).max(0)
+                    })
+                    .sum()
+            };
+            let off = offsets(w)
+                .into_iter()
+                .min_by_key(|o| overlap(*o))
+                .unwrap_or((9, -18));
+            placed.push((px + off.0, py + off.1, px + off.0 + w, py + off.1 + 15));
+            label_at.push(off);
+        }
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .label_style(font(TICK_SIZE))
+            .axis_desc_style(font(DESC_SIZE))
+            .x_label_formatter(&label)
+            .y_label_formatter(&label)
+            .x_labels(10)
+            .y_labels(8)
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .draw()
+            .map_err(draw_err)?;
+        let (marked_colour, other_colour) = (PALETTE[3], PALETTE[0]);
+        let mut front: Vec<(f64, f64)> = shown
+            .iter()
+            .filter(|p| p.marked)
+            .map(|p| (p.x, p.y))
+            .collect();
+        front.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if front.len() >= 2 {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    front,
+                    marked_colour.mix(0.6).stroke_width(2),
+                )))
+                .map_err(draw_err)?;
+        }
+        let mut labelled = false;
+        for (marked, legend) in [(false, other_label), (true, marked_label)] {
+            let colour = if marked { marked_colour } else { other_colour };
+            let anno = chart
+                .draw_series(
+                    shown
+                        .iter()
+                        .zip(label_at.iter().zip(&texts))
+                        .filter(|(p, _)| p.marked == marked)
+                        .map(|(p, (off, text))| {
+                            let style = if marked {
+                                colour.filled()
+                            } else {
+                                colour.stroke_width(2)
+                            };
+                            EmptyElement::at((p.x, p.y))
+                                + Circle::new((0, 0), 6, style)
+                                + Text::new(text.clone(), *off, font(14.0))
+                        }),
+                )
+                .map_err(draw_err)?;
+            if !legend.is_empty() && shown.iter().any(|p| p.marked == marked) {
+                labelled = true;
+                let style = if marked {
+                    colour.filled()
+                } else {
+                    colour.stroke_width(2)
+                };
+                anno.label(legend)
+                    .legend(move |(x, y)| Circle::new((x + 12, y), 6, style));
+            }
+        }
+        if shown.is_empty() {
+            let style = TextStyle::from(font(30.0)).pos(Pos::new(HPos::Center, VPos::Center));
+            chart
+                .plotting_area()
+                .draw(&Text::new(
+                    "no data",
+                    ((x0 * x1).sqrt(), (y0 * y1).sqrt()),
+                    style,
+                ))
+                .map_err(draw_err)?;
+        }
+        if labelled {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(font(16.0))
+                .draw()
+                .map_err(draw_err)?;
+        }
+        Ok(())
+    })
+    .map_err(|e| e.at(path))?;
+    write_png_atomic(path, &canvas)
+}
+
+/// Tick values of a log axis over [lo, hi]: 1-2-5 per decade, more over less
+/// than a decade, fewer over many.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let decades = (hi / lo).log10();
+    let mults: &[f64] = if decades < 1.0 {
+        &[1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
+    } else if decades < 2.5 {
+        &[1.0, 2.0, 5.0]
+    } else if decades < 5.0 {
+        &[1.0, 3.0]
+    } else {
+        &[1.0]
+    };
+    let mut ticks = Vec::new();
+    let mut e = lo.log10().floor() as i32;
+    while 10f64.powi(e) <= hi && ticks.len() < 64 {
+        for m in mults {
+            let t = m * 10f64.powi(e);
+            if (lo..=hi).contains(&t) {
+                ticks.push(t);
+            }
+        }
+        e += 1;
+    }
+    ticks
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

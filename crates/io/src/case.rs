@@ -44,6 +44,48 @@ pub struct Case {
     /// gauges, comparison with observations, plots (optional).
     #[serde(default)]
     pub diagnostics: Option<Diagnostics>,
+    /// Point probes: pressure at a sensor, water level on a wave gauge
+    /// (optional; written to `probes.csv`).
+    #[serde(default)]
+    pub probes: Option<Probes>,
+}
+
+/// Point probes sampled during the run, like a laboratory's sensors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Probes {
+    /// Sampling interval [s] (a pressure peak lasts milliseconds: sample often).
+    pub interval_s: f64,
+    pub points: Vec<Probe>,
+}
+
+/// One probe: what it measures and where.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Probe {
+    /// Column name in `probes.csv`: letters, digits, `_` or `-`.
+    pub name: String,
+    pub kind: ProbeKind,
+    /// The sensor's position [m]. For a `level` probe, the foot of the gauge:
+    /// the level is measured upwards from it.
+    pub at: Triple,
+    /// For a pressure sensor on a wall: the direction from the wall into the
+    /// fluid. The pressure is then read one smoothing length h along it, where
+    /// the kernel's support holds fluid on every side (next to the wall half
+    /// of it is solid and the interpolation is poor); h rho g is the
+    /// hydrostatic difference this makes (about 0.5 kPa at h = 5 cm).
+    #[serde(default)]
+    pub normal: Option<Triple>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProbeKind {
+    /// Pressure of the fluid at the point [Pa], kernel-interpolated.
+    Pressure,
+    /// Water level above the point [m]: the highest point on the vertical
+    /// where the interpolated fluid fraction is at least one half.
+    Level,
 }
 
 fn default_gravity() -> Triple {
@@ -308,8 +350,13 @@ pub struct Tank {
     /// Wall layers; default: enough for the kernel support, ceil(2h / dx).
     #[serde(default)]
     pub boundary_layers: Option<usize>,
-    /// Blocks of water at rest (hydrostatic), each a whole number of spacings.
+    /// Blocks of water at rest (hydrostatic). Each is filled with the lattice
+    /// closest to the spacing that fits it exactly (within 12.5 %).
     pub water: Vec<WaterBlock>,
+    /// Solid boxes standing in the tank (the SPHERIC test 2 obstacle, say),
+    /// built from boundary particles like the walls.
+    #[serde(default)]
+    pub obstacles: Vec<WaterBlock>,
     /// How far above the wall tops the domain reaches [m]; fluid above is
     /// removed as outflow. Default: the interior height.
     #[serde(default)]
@@ -673,6 +720,9 @@ impl Case {
         if let Some(d) = &self.diagnostics {
             d.validate(file, &self.scene)?;
         }
+        if let Some(p) = &self.probes {
+            p.validate(file)?;
+        }
         match &self.scene {
             Scene::Tank(tank) => tank.validate(file),
             Scene::Terrain(t) => t.validate(file),
@@ -693,6 +743,58 @@ impl Case {
             Some(_) => None,
             None => self.preset.density_diffusion(),
         }
+    }
+}
+
+impl Probes {
+    fn validate(&self, file: &Path) -> Result<(), CaseError> {
+        let fields = Fields {
+            file,
+            prefix: "probes.",
+        };
+        fields.positive("interval_s", self.interval_s)?;
+        if self.points.is_empty() {
+            return fields.bad("points", "[]".into(), "at least one probe");
+        }
+        for (i, p) in self.points.iter().enumerate() {
+            let ok_name = !p.name.is_empty()
+                && p.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !ok_name {
+                return fields.bad(
+                    &format!("points[{i}].name"),
+                    format!("{:?}", p.name),
+                    "a non-empty name of letters, digits, '_' or '-' (a CSV column)",
+                );
+            }
+            if self.points[..i].iter().any(|q| q.name == p.name) {
+                return fields.bad(
+                    &format!("points[{i}].name"),
+                    format!("{:?}", p.name),
+                    "a name no other probe has",
+                );
+            }
+            let a = p.at;
+            if ![a.0, a.1, a.2].iter().all(|x| x.is_finite()) {
+                return fields.bad(
+                    &format!("points[{i}].at"),
+                    format!("{a:?}"),
+                    "finite coordinates",
+                );
+            }
+            if let Some(n) = p.normal {
+                let len = (n.0 * n.0 + n.1 * n.1 + n.2 * n.2).sqrt();
+                if !(len.is_finite() && len > 0.0) || p.kind != ProbeKind::Pressure {
+                    return fields.bad(
+                        &format!("points[{i}].normal"),
+                        format!("{n:?}"),
+                        "a non-zero direction, on a pressure probe",
+                    );
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -900,14 +1002,15 @@ impl Tank {
             );
         }
         let (lo, hi) = (self.interior_min, self.interior_max);
-        let whole = |len: f64| dambreak_sph::setup::cells_along(len, dx).is_some();
+        let fits = |len: f64| dambreak_sph::setup::fitted_spacing(len, dx).is_some();
+        let stretch = dambreak_sph::setup::MAX_STRETCH * 100.0;
         for (axis, l, h) in [("x", lo.0, hi.0), ("y", lo.1, hi.1), ("z", lo.2, hi.2)] {
-            if !(l.is_finite() && h.is_finite() && h > l && whole(h - l)) {
+            if !(l.is_finite() && h.is_finite() && h > l && fits(h - l)) {
                 return bad(
                     format!("scene.interior_max.{axis}"),
                     h.to_string(),
                     format!(
-                        "greater than interior_min.{axis} = {l} by a whole number of spacings ({dx} m)"
+                        "greater than interior_min.{axis} = {l} by a length that whole cells within {stretch} % of the spacing ({dx} m) fill"
                     ),
                 );
             }
@@ -957,38 +1060,55 @@ impl Tank {
                 "at least one block of water".into(),
             );
         }
-        for (i, b) in self.water.iter().enumerate() {
+        // A block (water or obstacle) must lie inside the interior and be
+        // filled by whole cells close to the spacing.
+        let inside = |what: &str, b: &WaterBlock| -> Result<(), CaseError> {
             let (bl, bh) = (b.min, b.max);
             for (axis, l, h, tl, th) in [
                 ("x", bl.0, bh.0, lo.0, hi.0),
                 ("y", bl.1, bh.1, lo.1, hi.1),
                 ("z", bl.2, bh.2, lo.2, hi.2),
             ] {
-                if !(l >= tl && h <= th && h > l && whole(h - l) && whole(l - tl + dx)) {
+                if !(l >= tl && h <= th && h > l && fits(h - l)) {
                     return bad(
-                        format!("scene.water[{i}].max.{axis}"),
+                        format!("scene.{what}.max.{axis}"),
                         format!("{h} (min {l})"),
                         format!(
-                            "a block inside the interior [{tl}, {th}] whose sides lie on the {dx} m lattice"
+                            "a box inside the interior [{tl}, {th}] that whole cells within {stretch} % of the spacing ({dx} m) fill"
                         ),
                     );
                 }
             }
+            Ok(())
+        };
+        for (i, b) in self.water.iter().enumerate() {
+            inside(&format!("water[{i}]"), b)?;
         }
+        let overlap = |a: &WaterBlock, b: &WaterBlock| {
+            let o = |al: f64, ah: f64, bl: f64, bh: f64| al.max(bl) < ah.min(bh) - 1e-9 * dx;
+            o(a.min.0, a.max.0, b.min.0, b.max.0)
+                && o(a.min.1, a.max.1, b.min.1, b.max.1)
+                && o(a.min.2, a.max.2, b.min.2, b.max.2)
+        };
         for (i, a) in self.water.iter().enumerate() {
             for (j, b) in self.water.iter().enumerate().skip(i + 1) {
-                let overlap =
-                    |al: f64, ah: f64, bl: f64, bh: f64| al.max(bl) < ah.min(bh) - 1e-9 * dx;
-                if overlap(a.min.0, a.max.0, b.min.0, b.max.0)
-                    && overlap(a.min.1, a.max.1, b.min.1, b.max.1)
-                    && overlap(a.min.2, a.max.2, b.min.2, b.max.2)
-                {
+                if overlap(a, b) {
                     return bad(
                         format!("scene.water[{j}]"),
                         format!("{:?} .. {:?}", b.min, b.max),
                         format!("a block that does not overlap scene.water[{i}]"),
                     );
                 }
+            }
+        }
+        for (i, ob) in self.obstacles.iter().enumerate() {
+            inside(&format!("obstacles[{i}]"), ob)?;
+            if let Some(j) = self.water.iter().position(|w| overlap(w, ob)) {
+                return bad(
+                    format!("scene.obstacles[{i}]"),
+                    format!("{:?} .. {:?}", ob.min, ob.max),
+                    format!("a box that does not overlap scene.water[{j}]"),
+                );
             }
         }
         Ok(())

@@ -8,10 +8,24 @@
 //! Subtracting the hydrostatic density difference rho^H (Fourtakas et al.
 //! 2019, Comput. Fluids 190:346) stops the term from smoothing away the
 //! hydrostatic stratification near walls and free surfaces. Only fluid-fluid
-//! pairs take part, as in that paper. Within one support |z_ab| <= 2h, so the
-//! hydrostatic difference is linearised: rho_b^H - rho_a^H = -rho0 (g . r_ab) / c_s^2,
-//! an error below (rho0 g 2h / P0)^2 ~ 1e-8 of rho0 for the cases here.
+//! pairs take part, as in that paper.
+//!
+//! The hydrostatic difference must be the equation of state's own, at the
+//! pair's depth: with Tait, d rho^H / dz = rho g / c^2(rho) and
+//! c^2(rho) = c_s^2 (rho/rho0)^(gamma-1), so across one support (|z_ab| <= 2h,
+//! midpoint rule, error ~ (g 2h / c_s^2)^3)
+//!
+//!   rho_b^H - rho_a^H = -rho0 (g . r_ab) / c_s^2 * (rho_ab / rho0)^(2 - gamma),
+//!   rho_ab = (rho_a + rho_b) / 2.
+//!
+//! The factor (rho_ab/rho0)^(2-gamma) is 0.975 at the bottom of any column with
+//! the automatic c_s (there rho/rho0 - 1 = g H / c_s^2 = 1/200). Leaving it out
+//! (rho_b^H - rho_a^H = -rho0 g . r_ab / c_s^2 everywhere) leaves a
+//! non-hydrostatic residual of up to 2.5 % of the stratification for the term
+//! to diffuse. (Measured: that residual is not what keeps the hydrostatic
+//! tank's start lattice moving; the term itself is, see the stability report.)
 
+use crate::equation_of_state::Tait;
 use crate::particles::Vec3;
 
 /// Constants of the diffusion term for one run.
@@ -21,16 +35,30 @@ pub struct DensityDiffusion {
     coefficient: f64,
     /// rho0 g / c_s^2 (a vector, so that g . r_ab is one dot product).
     hydrostatic: Vec3,
+    inv_rho0: f64,
+    /// 2 - gamma: the hydrostatic gradient goes as (rho/rho0)^(2-gamma).
+    exponent: i32,
     eta2: f64,
 }
 
 impl DensityDiffusion {
-    pub fn new(delta: f64, h: f64, sound_speed: f64, rho0: f64, gravity: Vec3, eta2: f64) -> Self {
+    pub fn new(delta: f64, h: f64, eos: &Tait, gravity: Vec3, eta2: f64) -> Self {
+        let c = eos.sound_speed;
         Self {
-            coefficient: 2.0 * delta * h * sound_speed,
-            hydrostatic: gravity * (rho0 / (sound_speed * sound_speed)),
+            coefficient: 2.0 * delta * h * c,
+            hydrostatic: gravity * (eos.rho0 / (c * c)),
+            inv_rho0: 1.0 / eos.rho0,
+            exponent: 2 - eos.gamma,
             eta2,
         }
+    }
+
+    /// rho_b^H - rho_a^H, the hydrostatic density difference of the pair
+    /// under the equation of state (module docs).
+    #[inline(always)]
+    pub fn hydrostatic_difference(&self, rho_a: f64, rho_b: f64, rab: &Vec3) -> f64 {
+        let mean = 0.5 * (rho_a + rho_b) * self.inv_rho0;
+        -self.hydrostatic.dot(rab) * mean.powi(self.exponent)
     }
 
     /// The contribution of fluid neighbour b to d rho_a / dt. `grad_factor` is
@@ -45,9 +73,48 @@ impl DensityDiffusion {
         r2: f64,
         grad_factor: f64,
     ) -> f64 {
-        let hydrostatic_difference = -self.hydrostatic.dot(rab);
-        let dynamic_difference = (rho_b - rho_a) - hydrostatic_difference;
+        let dynamic_difference = (rho_b - rho_a) - self.hydrostatic_difference(rho_a, rho_b, rab);
         -self.coefficient * dynamic_difference * r2 * grad_factor / (r2 + self.eta2) * mass_b
             / rho_b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two particles at rest on the equation of state's hydrostatic profile,
+    /// at the bottom of a 1 m column (the steepest part): no diffusion.
+    #[test]
+    fn the_hydrostatic_profile_is_a_fixed_point_at_any_depth() {
+        let (rho0, g, depth, dz) = (1000.0, 9.81f64, 1.0, 0.065);
+        let c = 10.0 * (2.0 * g * depth).sqrt();
+        let eos = Tait::new(rho0, c, 7);
+        let d = DensityDiffusion::new(
+            0.1,
+            0.065,
+            &eos,
+            Vec3::new(0.0, 0.0, -g),
+            0.01 * 0.065 * 0.065,
+        );
+        // At rest dP/dz = -rho g with rho(P) from Tait: in closed form,
+        // rho = rho0 [1 + (gamma-1)/gamma rho0 g (H - z) / P0]^(1/(gamma-1)).
+        let profile =
+            |z: f64| rho0 * (1.0 + 6.0 / 7.0 * rho0 * g * (depth - z) / eos.p0).powf(1.0 / 6.0);
+        for z in [0.05, 0.5, 0.9] {
+            let (rho_a, rho_b) = (profile(z), profile(z + dz));
+            let rab = Vec3::new(0.0, 0.0, -dz);
+            let exact = rho_b - rho_a;
+            let residual = exact - d.hydrostatic_difference(rho_a, rho_b, &rab);
+            // Relative to the difference itself: the midpoint rule's error only.
+            assert!(
+                residual.abs() < 1e-6 * exact.abs(),
+                "z {z}: {residual:e} of {exact:e}"
+            );
+        }
+        // The linearised difference (rho/rho0 taken as 1) is off by 2.5 % at the bottom.
+        let (rho_a, rho_b) = (profile(0.0), profile(dz));
+        let linear = rho0 * g * dz / (c * c);
+        assert!(((rho_a - rho_b) / linear - 0.975).abs() < 2e-3);
     }
 }

@@ -43,27 +43,47 @@ impl MomentumTerms {
     }
 }
 
-/// Accelerations of every fluid particle; returns the number of pairs within
-/// the support that were evaluated (the "interactions" of the run report).
+/// The power of one particle's pressure and viscous forces, m_a v_a . a_a
+/// [W], at the state the accelerations were evaluated at. Their sums over the
+/// particles are the energy budget's rates (see `Simulation::energy_budget`):
+/// the viscous one is the dissipation (never positive), the pressure one turns
+/// kinetic into elastic energy and back.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ForcePower {
+    pub pressure: f64,
+    pub viscous: f64,
+}
+
+/// Accelerations of every fluid particle, and in `power` the power of its
+/// pressure and viscous forces; returns the number of pairs within the
+/// support that were evaluated (the "interactions" of the run report).
+///
+/// The pressure and viscous parts are summed apart so that each one's power
+/// is one dot product per particle, not one per pair.
 pub fn fluid_accelerations<K: SmoothingKernel>(
     sets: &PairSets<'_, K>,
     terms: &MomentumTerms,
     out: &mut [Vec3],
+    power: &mut [ForcePower],
 ) -> u64 {
     let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
     let s2 = sets.support2();
     out.par_iter_mut()
+        .zip(power.par_iter_mut())
         .enumerate()
-        .map(|(a, acc)| {
+        .map(|(a, (acc, work))| {
             let cell = grid.fluid_cell_of[a] as usize;
             let (pa, va, rho_a, pa_r2) = (&f.pos[a], &f.vel[a], f.rho[a], f.p_over_rho2[a]);
-            let mut sum = Vec3::zeros();
+            let mut pressure = Vec3::zeros();
+            let mut viscous_sum = Vec3::zeros();
             let mut pairs = 0u64;
             let mut pair = |rab: Vec3, r2: f64, vab: Vec3, m_b: f64, rho_b: f64, pb_r2: f64| {
                 let grad = k.grad_factor(r2.sqrt());
                 let viscous =
                     terms.viscous_coefficient * vab.dot(&rab) / (rho_a * rho_b * (r2 + terms.eta2));
-                sum -= rab * (m_b * (pa_r2 + pb_r2 - viscous) * grad);
+                let mg = m_b * grad;
+                pressure -= rab * (mg * (pa_r2 + pb_r2));
+                viscous_sum += rab * (mg * viscous);
                 pairs += 1;
             };
             for_each_neighbour(&grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
@@ -81,7 +101,11 @@ pub fn fluid_accelerations<K: SmoothingKernel>(
             for_each_neighbour(&grid.fluid_boundary[cell], pa, b.pos, s2, |j, rab, r2| {
                 pair(rab, r2, *va, b.mass[j], b.rho[j], b.p_over_rho2[j]);
             });
-            *acc = terms.gravity + sum;
+            *acc = terms.gravity + pressure + viscous_sum;
+            *work = ForcePower {
+                pressure: f.mass[a] * va.dot(&pressure),
+                viscous: f.mass[a] * va.dot(&viscous_sum),
+            };
             pairs
         })
         .sum()

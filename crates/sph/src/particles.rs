@@ -29,13 +29,24 @@ impl FluidParticles {
     /// Adds particles at rest with density `rho` and mass `rho dx^3`, the mass that
     /// fills the lattice volume at that density.
     pub fn push_lattice(&mut self, positions: &[Vec3], dx: f64, rho: impl Fn(&Vec3) -> f64) {
+        self.push_with_volume(positions, dx * dx * dx, rho);
+    }
+
+    /// Adds particles at rest, each standing for `volume` (a lattice cell,
+    /// which need not be a cube) at density `rho`.
+    pub fn push_with_volume(
+        &mut self,
+        positions: &[Vec3],
+        volume: f64,
+        rho: impl Fn(&Vec3) -> f64,
+    ) {
         for p in positions {
             let r = rho(p);
             self.id.push(self.pos.len() as u64);
             self.pos.push(*p);
             self.vel.push(Vec3::zeros());
             self.rho.push(r);
-            self.mass.push(r * dx * dx * dx);
+            self.mass.push(r * volume);
         }
     }
 
@@ -85,10 +96,15 @@ impl BoundaryParticles {
     }
     /// Adds boundary particles of density `rho0` and mass `rho0 dx^3`.
     pub fn push_lattice(&mut self, positions: &[Vec3], dx: f64, rho0: f64) {
+        self.push_with_volume(positions, dx * dx * dx, rho0);
+    }
+
+    /// Adds boundary particles of density `rho0`, each standing for `volume`.
+    pub fn push_with_volume(&mut self, positions: &[Vec3], volume: f64, rho0: f64) {
         for p in positions {
             self.pos.push(*p);
             self.rho.push(rho0);
-            self.mass.push(rho0 * dx * dx * dx);
+            self.mass.push(rho0 * volume);
         }
     }
     pub(crate) fn permute(&mut self, order: &[u32]) {

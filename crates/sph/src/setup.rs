@@ -16,35 +16,141 @@ pub fn cells_along(length: f64, dx: f64) -> Option<usize> {
 /// from the first particle, the same as the wall particles on the other side).
 pub fn lattice_box(min: Vec3, max: Vec3, dx: f64) -> Vec<Vec3> {
     let n = |i: usize| ((max[i] - min[i]) / dx).round().max(0.0) as usize;
-    let (nx, ny, nz) = (n(0), n(1), n(2));
-    let mut out = Vec::with_capacity(nx * ny * nz);
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                out.push(min + Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * dx);
-            }
-        }
+    FittedLattice {
+        min,
+        spacing: Vec3::new(dx, dx, dx),
+        cells: [n(0), n(1), n(2)],
     }
-    out
+    .points()
 }
 
 /// Boundary particles of an open-topped tank with interior [inner_min,
 /// inner_max] (inner_max.z is the wall top): `layers` lattice layers under the
 /// floor and outside each side wall, corners included.
 pub fn tank_walls(inner_min: Vec3, inner_max: Vec3, dx: f64, layers: usize) -> Vec<Vec3> {
-    let t = layers as f64 * dx;
-    let outer_min = inner_min - Vec3::new(t, t, t);
-    let outer_max = Vec3::new(inner_max.x + t, inner_max.y + t, inner_max.z);
-    lattice_box(outer_min, outer_max, dx)
-        .into_iter()
-        .filter(|p| {
-            !(p.x > inner_min.x
-                && p.x < inner_max.x
-                && p.y > inner_min.y
-                && p.y < inner_max.y
-                && p.z > inner_min.z)
+    let n = |i: usize| ((inner_max[i] - inner_min[i]) / dx).round().max(0.0) as usize;
+    FittedLattice {
+        min: inner_min,
+        spacing: Vec3::new(dx, dx, dx),
+        cells: [n(0), n(1), n(2)],
+    }
+    .tank_walls(layers)
+}
+
+/// How far a fitted lattice may stretch or squeeze the requested spacing to
+/// fit a length exactly: half a cell over four cells. Beyond that the scene
+/// is too coarse for the geometry and should use a finer spacing.
+pub const MAX_STRETCH: f64 = 0.125;
+
+/// The spacing closest to `dx` that divides `length` into whole cells, with
+/// the cell count, or `None` when that differs from `dx` by more than
+/// [`MAX_STRETCH`]. A length that is already whole keeps `dx` exactly.
+pub fn fitted_spacing(length: f64, dx: f64) -> Option<(f64, usize)> {
+    if let Some(n) = cells_along(length, dx) {
+        return Some((dx, n));
+    }
+    let n = (length / dx).round().max(1.0);
+    let s = length / n;
+    ((s / dx - 1.0).abs() <= MAX_STRETCH).then_some((s, n as usize))
+}
+
+/// A lattice fitted to a box: the cell size along each axis and the cells.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FittedLattice {
+    pub min: Vec3,
+    pub spacing: Vec3,
+    pub cells: [usize; 3],
+}
+
+impl FittedLattice {
+    /// Fits [min, max] with cells as close to `dx` as whole counts allow
+    /// (real tanks and obstacles are rarely whole multiples of a spacing).
+    /// `None` when an axis would need more than [`MAX_STRETCH`].
+    pub fn new(min: Vec3, max: Vec3, dx: f64) -> Option<Self> {
+        let mut spacing = Vec3::zeros();
+        let mut cells = [0; 3];
+        for a in 0..3 {
+            let (s, n) = fitted_spacing(max[a] - min[a], dx)?;
+            spacing[a] = s;
+            cells[a] = n;
+        }
+        Some(Self {
+            min,
+            spacing,
+            cells,
         })
-        .collect()
+    }
+
+    /// The volume one particle stands for.
+    pub fn cell_volume(&self) -> f64 {
+        self.spacing.x * self.spacing.y * self.spacing.z
+    }
+
+    /// Cell centres, the first half a cell inside `min` on each axis.
+    pub fn points(&self) -> Vec<Vec3> {
+        let [nx, ny, nz] = self.cells;
+        let mut out = Vec::with_capacity(nx * ny * nz);
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5);
+                    out.push(self.min + c.component_mul(&self.spacing));
+                }
+            }
+        }
+        out
+    }
+
+    /// The same cells grown by `layers` on every side except the top: the
+    /// walls and floor of an open tank whose interior is this lattice.
+    pub fn tank_walls(&self, layers: usize) -> Vec<Vec3> {
+        let l = layers as f64;
+        let grown = Self {
+            min: self.min - self.spacing * l,
+            spacing: self.spacing,
+            cells: [
+                self.cells[0] + 2 * layers,
+                self.cells[1] + 2 * layers,
+                self.cells[2] + layers,
+            ],
+        };
+        let max = self.min
+            + self.spacing.component_mul(&Vec3::new(
+                self.cells[0] as f64,
+                self.cells[1] as f64,
+                self.cells[2] as f64,
+            ));
+        grown
+            .points()
+            .into_iter()
+            .filter(|p| {
+                !(p.x > self.min.x
+                    && p.x < max.x
+                    && p.y > self.min.y
+                    && p.y < max.y
+                    && p.z > self.min.z)
+            })
+            .collect()
+    }
+
+    /// The outer `layers` cells of the box: the boundary particles of a solid
+    /// obstacle (its core is never within reach of the fluid).
+    pub fn shell(&self, layers: usize) -> Vec<Vec3> {
+        let [nx, ny, nz] = self.cells;
+        let outer = |i: usize, n: usize| i < layers || i + layers >= n;
+        let mut out = Vec::new();
+        let all = self.points();
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    if outer(i, nx) || outer(j, ny) || outer(k, nz) {
+                        out.push(all[(k * ny + j) * nx + i]);
+                    }
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Density of fluid at rest `depth` below a free surface: the inverse of the
@@ -76,6 +182,41 @@ mod tests {
             .flat_map(|w| fluid.iter().map(move |f| (w - f).norm()))
             .fold(f64::INFINITY, f64::min);
         assert!((min_gap - dx).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_fitted_lattice_fills_its_box_exactly() {
+        // SPHERIC test 2's water column, 1.228 x 1 x 0.55 m, at dx = 0.04.
+        let l = FittedLattice::new(Vec3::zeros(), Vec3::new(1.228, 1.0, 0.55), 0.04).unwrap();
+        assert_eq!(l.cells, [31, 25, 14]);
+        let volume = l.cell_volume() * l.points().len() as f64;
+        assert!((volume - 1.228 * 0.55).abs() < 1e-12);
+        // The last centre is half a cell inside the far side.
+        let last = *l.points().last().unwrap();
+        assert!((last.z + 0.5 * l.spacing.z - 0.55).abs() < 1e-12);
+        // A whole length keeps the spacing bit for bit.
+        assert_eq!(fitted_spacing(1.0, 0.04), Some((0.04, 25)));
+        // Too coarse for the length: 0.161 m at 0.1 m would stretch by 61 %.
+        assert_eq!(fitted_spacing(0.161, 0.1), None);
+    }
+
+    #[test]
+    fn fitted_tank_walls_match_the_whole_spacing_walls() {
+        let dx = 0.1;
+        let l = FittedLattice::new(Vec3::zeros(), Vec3::new(1.0, 0.5, 0.5), dx).unwrap();
+        let a = l.tank_walls(2);
+        let b = tank_walls(Vec3::zeros(), Vec3::new(1.0, 0.5, 0.5), dx, 2);
+        assert_eq!(a.len(), b.len());
+        assert!(a.iter().zip(&b).all(|(p, q)| (p - q).norm() < 1e-12));
+    }
+
+    #[test]
+    fn an_obstacle_shell_leaves_out_the_core() {
+        let l = FittedLattice::new(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), 0.1).unwrap();
+        // 10^3 cells, a core of 6^3 left out with two layers.
+        assert_eq!(l.shell(2).len(), 1000 - 216);
+        // A box thinner than two layers on each side is all shell.
+        assert_eq!(l.shell(5).len(), 1000);
     }
 
     #[test]

@@ -17,10 +17,11 @@
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
+use crate::equation_of_state::Tait;
 use crate::error::SphError;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
-use crate::momentum::{self, MomentumTerms};
+use crate::momentum::{self, ForcePower, MomentumTerms};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid, for_each_neighbour};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3};
@@ -55,6 +56,74 @@ pub struct StepReport {
     pub interactions: u64,
     /// Fluid particles removed this step (left the domain or entered a sink).
     pub removed: usize,
+}
+
+/// The energy a run has turned into something other than kinetic, potential
+/// or elastic energy, integrated over its steps (trapezoidal rule over the rate
+/// evaluations) [J]. See [`Simulation::energy_budget`].
+#[derive(Clone, Copy, Debug, Default)]
+struct EnergyLedger {
+    /// -integral of sum m v . a_viscous dt (physical + artificial viscosity).
+    dissipated: f64,
+    /// -integral of the density diffusion's elastic power dt.
+    diffusion: f64,
+    /// Kinetic + potential + elastic energy of the fluid removed (outflow, sink).
+    removed: f64,
+    /// The viscous and diffusion powers [W] at the last rate evaluation.
+    viscous_power: f64,
+    diffusion_power: f64,
+}
+
+/// The energy of the fluid and the walls at one instant [J]; `total` is
+/// constant for the exact equations without density diffusion, and what it
+/// does change by is the budget's drift (see [`Simulation::energy_budget`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct EnergyBudget {
+    /// sum m v^2 / 2 of the fluid.
+    pub kinetic: f64,
+    /// sum -m g . x of the fluid (zero at the origin).
+    pub potential: f64,
+    /// sum m e(rho) of the fluid, e(rho) = integral from rho0 to rho of P / rho^2 (Tait, closed form).
+    pub elastic_fluid: f64,
+    /// The same for the boundary particles (their density is a state of its own).
+    pub elastic_boundary: f64,
+    /// Dissipated by the viscous term since the start (physical + artificial).
+    pub dissipated: f64,
+    /// The part of `dissipated` due to the artificial viscosity.
+    pub dissipated_artificial: f64,
+    /// Taken by density diffusion since the start (it changes densities, so
+    /// elastic energy, with no work done; it can have either sign).
+    pub density_diffusion: f64,
+    /// Energy of the fluid that left through the domain box or a sink.
+    pub removed: f64,
+}
+
+impl EnergyBudget {
+    /// Kinetic + potential + elastic + dissipated + diffusion + removed.
+    pub fn total(&self) -> f64 {
+        self.kinetic
+            + self.potential
+            + self.elastic_fluid
+            + self.elastic_boundary
+            + self.dissipated
+            + self.density_diffusion
+            + self.removed
+    }
+}
+
+/// Elastic energy per unit mass e(rho) = integral from rho0 to rho of P / rho'^2
+/// drho' for Tait's P = P0 ((rho/rho0)^gamma - 1): with r = rho / rho0,
+/// e = P0/rho0 [(r^(gamma-1) - 1)/(gamma-1) + 1/r - 1] (gamma P0 / rho0 (r-1)^2 / 2
+/// near rho0). Written with expm1/ln_1p so that |r - 1| ~ 1e-4 keeps its digits.
+fn elastic_energy_per_mass(eos: &Tait, rho: f64) -> f64 {
+    let x = (rho - eos.rho0) / eos.rho0;
+    let g1 = (eos.gamma - 1) as f64;
+    let power_part = if eos.gamma == 1 {
+        x.ln_1p()
+    } else {
+        (g1 * x.ln_1p()).exp_m1() / g1
+    };
+    eos.p0 / eos.rho0 * (power_part - x / (1.0 + x))
 }
 
 /// The rates d v / dt and d rho / dt at the current state.
@@ -107,6 +176,7 @@ struct Checkpoint {
     particles_outflow: u64,
     mass_sink: f64,
     particles_sink: u64,
+    energy: EnergyLedger,
 }
 
 /// A running simulation: particles, their rates and the neighbour grid.
@@ -125,6 +195,9 @@ pub struct Simulation {
     rho_boundary_pred: Vec<f64>,
     p_over_rho2: Vec<f64>,
     p_over_rho2_boundary: Vec<f64>,
+    /// Power of each fluid particle's pressure and viscous forces at the last evaluation.
+    force_power: Vec<ForcePower>,
+    energy: EnergyLedger,
     /// (particle, density before) for every boundary density this step changed.
     boundary_undo: Vec<(u32, f64)>,
     time: f64,
@@ -188,6 +261,8 @@ impl Simulation {
             rho_boundary_pred: Vec::new(),
             p_over_rho2: Vec::new(),
             p_over_rho2_boundary: Vec::new(),
+            force_power: Vec::new(),
+            energy: EnergyLedger::default(),
             boundary_undo: Vec::new(),
             time: 0.0,
             steps: 0,
@@ -224,6 +299,7 @@ impl Simulation {
             particles_outflow: self.particles_outflow,
             mass_sink: self.mass_sink,
             particles_sink: self.particles_sink,
+            energy: self.energy,
         };
         let t = Instant::now();
         let (mut dt, mut limiter) = self.time_step();
@@ -263,9 +339,11 @@ impl Simulation {
         let t = Instant::now();
         self.predict(dt);
         self.times.integrate += t.elapsed();
+        let power_before = (self.energy.viscous_power, self.energy.diffusion_power);
         let interactions = self.evaluate_rates();
 
         let t = Instant::now();
+        self.integrate_energy(dt, power_before);
         self.half_kick(dt);
         self.time += dt;
         self.steps += 1;
@@ -290,6 +368,7 @@ impl Simulation {
             self.particles_outflow = backup.particles_outflow;
             self.mass_sink = backup.mass_sink;
             self.particles_sink = backup.particles_sink;
+            self.energy = backup.energy;
             self.steps -= 1;
             // The restored fluid is already in cell order: this re-sort is the
             // identity and only rebuilds the grid for it.
@@ -373,7 +452,10 @@ impl Simulation {
         let removed = fate.iter().filter(|f| **f != 0).count();
         if removed > 0 {
             // Summed in index order: deterministic.
-            for (f, m) in fate.iter().zip(&self.fluid.mass) {
+            for (i, (f, m)) in fate.iter().zip(&self.fluid.mass).enumerate() {
+                if *f != 0 {
+                    self.energy.removed += self.particle_energy(i);
+                }
                 match f {
                     1 => {
                         self.mass_outflow += m;
@@ -475,29 +557,70 @@ impl Simulation {
             },
         };
         let t = Instant::now();
-        let diffusion = p.density_diffusion.map(|delta| {
-            DensityDiffusion::new(
-                delta,
-                p.h,
-                p.eos.sound_speed,
-                p.eos.rho0,
-                p.gravity,
-                p.eta2(),
-            )
-        });
+        let diffusion = p
+            .density_diffusion
+            .map(|delta| DensityDiffusion::new(delta, p.h, &p.eos, p.gravity, p.eta2()));
         continuity::fluid_density_rate(&sets, diffusion.as_ref(), &mut self.rates.drho);
         let boundary_rates = continuity::boundary_density_rate(&sets);
         self.times.density_rate += t.elapsed();
 
         let t = Instant::now();
         let terms = MomentumTerms::new(p.gravity, p.effective_viscosity(), p.xi, p.eta2());
-        let interactions = momentum::fluid_accelerations(&sets, &terms, &mut self.rates.acc);
+        self.force_power
+            .resize(self.rates.acc.len(), ForcePower::default());
+        let interactions = momentum::fluid_accelerations(
+            &sets,
+            &terms,
+            &mut self.rates.acc,
+            &mut self.force_power,
+        );
         self.times.forces += t.elapsed();
         let t = Instant::now();
         self.rates
             .set_boundary_rates(&self.grid.active_boundary, &boundary_rates);
         self.times.density_rate += t.elapsed();
+        let t = Instant::now();
+        self.energy_rates(&boundary_rates);
+        self.times.diagnostics += t.elapsed();
         interactions
+    }
+
+    /// The viscous and density-diffusion powers at the state the rates were
+    /// just evaluated at. Without diffusion, the continuity equation (3) and
+    /// the pressure part of (4) exchange energy exactly: for every pair,
+    /// sum m P/rho^2 d rho/dt (fluid and boundary) + sum m v . a_pressure = 0
+    /// (boundary particles at rest included). What the sum is not zero by is
+    /// the diffusion term's elastic power, computed so without a pair loop of its own.
+    fn energy_rates(&mut self, boundary_rates: &[f64]) {
+        let n = self.rates.acc.len();
+        let (f, fp) = (&self.fluid, &self.force_power);
+        let viscous = sum_by(n, |i| fp[i].viscous);
+        let fluid = sum_by(n, |i| {
+            fp[i].pressure + f.mass[i] * self.p_over_rho2[i] * self.rates.drho[i]
+        });
+        let active = &self.grid.active_boundary;
+        let boundary = sum_by(active.len(), |k| {
+            let i = active[k] as usize;
+            self.boundary.mass[i] * self.p_over_rho2_boundary[i] * boundary_rates[k]
+        });
+        self.energy.viscous_power = viscous;
+        self.energy.diffusion_power = fluid + boundary;
+    }
+
+    /// Adds this step's dissipated and diffused energy (trapezoidal rule over
+    /// the powers at the step's start and end) once the rates at its end are in.
+    fn integrate_energy(&mut self, dt: f64, (viscous, diffusion): (f64, f64)) {
+        let e = &mut self.energy;
+        e.dissipated -= 0.5 * dt * (viscous + e.viscous_power);
+        e.diffusion -= 0.5 * dt * (diffusion + e.diffusion_power);
+    }
+
+    /// Kinetic + potential + elastic energy of fluid particle i [J].
+    fn particle_energy(&self, i: usize) -> f64 {
+        let (f, p) = (&self.fluid, &self.params);
+        f.mass[i]
+            * (0.5 * f.vel[i].norm_squared() - p.gravity.dot(&f.pos[i])
+                + elastic_energy_per_mass(&p.eos, f.rho[i]))
     }
 
     /// Boundary pressure = Shepard average over fluid neighbours of
@@ -669,6 +792,34 @@ impl Simulation {
             -self.fluid.mass[i] * self.params.gravity.dot(&self.fluid.pos[i])
         })
     }
+    /// The energy budget now: kinetic + potential + elastic (fluid and
+    /// boundary) energy, and what viscosity, density diffusion and the outflow
+    /// took since the start. Its `total` changes only by what the scheme does
+    /// not conserve: the time integration's error (second order in dt), the
+    /// boundary density clamp at rho0 (which drops the walls' elastic energy
+    /// below rho0), and rounding.
+    pub fn energy_budget(&self) -> EnergyBudget {
+        let (f, b, p) = (&self.fluid, &self.boundary, &self.params);
+        let elastic = |m: &[f64], rho: &[f64]| {
+            sum_by(m.len(), |i| m[i] * elastic_energy_per_mass(&p.eos, rho[i]))
+        };
+        let mu = p.effective_viscosity();
+        let artificial_share = if mu > 0.0 {
+            1.0 - p.viscosity / mu
+        } else {
+            0.0
+        };
+        EnergyBudget {
+            kinetic: self.kinetic_energy(),
+            potential: self.potential_energy(),
+            elastic_fluid: elastic(&f.mass, &f.rho),
+            elastic_boundary: elastic(&b.mass, &b.rho),
+            dissipated: self.energy.dissipated,
+            dissipated_artificial: self.energy.dissipated * artificial_share,
+            density_diffusion: self.energy.diffusion,
+            removed: self.energy.removed,
+        }
+    }
     /// Largest fluid speed [m/s].
     pub fn max_speed(&self) -> f64 {
         max_by(self.fluid.len(), |i| self.fluid.vel[i].norm())
@@ -745,6 +896,37 @@ mod tests {
             .collect();
         assert_eq!(far_rho.len(), far.len());
         assert!(far_rho.iter().all(|&r| r == 1000.0));
+    }
+
+    /// A block collapsing in a tank (seed scheme, no diffusion): viscosity
+    /// dissipates, the diffusion account stays at rounding, and the budget
+    /// kinetic + potential + elastic + dissipated stays put to the time
+    /// integration's error (the wall clamp's share included).
+    #[test]
+    fn the_energy_budget_closes_for_a_collapsing_block() {
+        let dx = 0.05;
+        let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
+        let mut fluid = FluidParticles::default();
+        let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
+        fluid.push_lattice(&block, dx, |_| 1000.0);
+        let mut boundary = BoundaryParticles::default();
+        boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
+        let domain = Domain {
+            min: Vec3::new(-0.5, -0.5, -0.5),
+            max: Vec3::new(1.0, 0.7, 1.0),
+        };
+        let mut sim = Simulation::new(test_params(dx), fluid, boundary, domain, None).unwrap();
+        let start = sim.energy_budget();
+        while sim.time() < 0.2 {
+            sim.step(0.2).unwrap();
+        }
+        let end = sim.energy_budget();
+        let mgh = sim.mass_initial() * 9.81 * 0.3;
+        assert!(end.kinetic > 1e-3 * mgh, "the block moves: {end:?}");
+        assert!(end.dissipated > 0.0 && end.dissipated_artificial == 0.0);
+        assert!(end.density_diffusion.abs() < 1e-9 * mgh, "{end:?}");
+        let drift = (end.total() - start.total()) / mgh;
+        assert!(drift.abs() < 1e-3, "drift {drift:e}: {start:?} -> {end:?}");
     }
 
     /// A falling block passes into a sink: its mass is counted there, not lost.
