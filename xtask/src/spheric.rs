@@ -293,11 +293,11 @@ pub fn compare(sim: &Record, exp: &Record, until: f64) -> Result<Comparison, Str
 }
 
 /// Runs the case at `dx` to `until` with `extra` settings into `out` and
-/// compares it with the experiment.
+/// compares it with the experiment `exp`.
 pub fn run_and_compare(
     bin: &Path,
     out: &Path,
-    data: &Path,
+    exp: &Record,
     dx: f64,
     until: f64,
     extra: &[String],
@@ -317,9 +317,8 @@ pub fn run_and_compare(
     if !o.ok {
         return Err(format!("the run failed: {}", o.summary["status"]));
     }
-    let exp = read_experiment(&data.join(EXPERIMENT))?;
     let sim = read_probes(&out.join("probes.csv"))?;
-    let c = compare(&sim, &exp, until)?;
+    let c = compare(&sim, exp, until)?;
     Ok((o, c, sim))
 }
 
@@ -331,8 +330,8 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     // only after 1.4 s). Full: 6 s, the reflected wave, twice the resolution.
     let (dx, until) = if ctx.quick { (0.05, 1.0) } else { (0.025, 6.0) };
     let out = ctx.out.join("spheric");
-    let (o, c, sim) = run_and_compare(ctx.bin, &out, data, dx, until, &[])?;
     let exp = read_experiment(&data.join(EXPERIMENT))?;
+    let (o, c, sim) = run_and_compare(ctx.bin, &out, &exp, dx, until, &[])?;
     report.push_str(&format!(
         "## SPHERIC test 2: dam break against a box (Kleefsman et al. 2005)\n\n\
          dx = {dx} m ({} fluid, {} boundary particles, {:.0} boundary active on average), to t = {until} s: {} steps in {:.1} s wall ({:.3e} particle-steps/s). \

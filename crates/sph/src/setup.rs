@@ -15,26 +15,14 @@ pub fn cells_along(length: f64, dx: f64) -> Option<usize> {
 /// first centre half a spacing inside `min` (so a wall surface at `min` is dx/2
 /// from the first particle, the same as the wall particles on the other side).
 pub fn lattice_box(min: Vec3, max: Vec3, dx: f64) -> Vec<Vec3> {
-    let n = |i: usize| ((max[i] - min[i]) / dx).round().max(0.0) as usize;
-    FittedLattice {
-        min,
-        spacing: Vec3::new(dx, dx, dx),
-        cells: [n(0), n(1), n(2)],
-    }
-    .points()
+    FittedLattice::cubic(min, max, dx).points()
 }
 
 /// Boundary particles of an open-topped tank with interior [inner_min,
 /// inner_max] (inner_max.z is the wall top): `layers` lattice layers under the
 /// floor and outside each side wall, corners included.
 pub fn tank_walls(inner_min: Vec3, inner_max: Vec3, dx: f64, layers: usize) -> Vec<Vec3> {
-    let n = |i: usize| ((inner_max[i] - inner_min[i]) / dx).round().max(0.0) as usize;
-    FittedLattice {
-        min: inner_min,
-        spacing: Vec3::new(dx, dx, dx),
-        cells: [n(0), n(1), n(2)],
-    }
-    .tank_walls(layers)
+    FittedLattice::cubic(inner_min, inner_max, dx).tank_walls(layers)
 }
 
 /// How far a fitted lattice may stretch or squeeze the requested spacing to
@@ -79,6 +67,17 @@ impl FittedLattice {
             spacing,
             cells,
         })
+    }
+
+    /// Cubic cells of exactly `dx`, as many as round to fit [min, max] (the
+    /// whole-spacing lattices, where the length is a multiple of dx).
+    fn cubic(min: Vec3, max: Vec3, dx: f64) -> Self {
+        let n = |i: usize| ((max[i] - min[i]) / dx).round().max(0.0) as usize;
+        Self {
+            min,
+            spacing: Vec3::new(dx, dx, dx),
+            cells: [n(0), n(1), n(2)],
+        }
     }
 
     /// The volume one particle stands for.
