@@ -51,7 +51,9 @@ fn valley_check_reports_particles_volumes_and_estimates() {
     assert!((vol / exact - 1.0).abs() < 0.01, "{vol} vs {exact}");
     // The particles stand for less: the clearance layer over the bed.
     let pvol = f(&v, "reservoir_particle_volume_m3");
-    assert!(pvol < vol && pvol > 0.5 * vol, "{pvol} of {vol}");
+    // Each column holds its depth exactly; only the steep banks' clearance
+    // wedge is lost (97 % held at 2.5 m; a whole-layer lattice held 83 %).
+    assert!(pvol < vol && pvol > 0.95 * vol, "{pvol} of {vol}");
     assert_eq!(v["sea"], "sink");
     assert!(f(&v, "sea_volume_m3") > 0.0);
     // dt at rest is the acoustic limit 0.2 h / c_s.
@@ -137,12 +139,21 @@ fn flood_diagnostics_are_written_on_the_dem_grid(out: &Path, s: &serde_json::Val
             "time_s",
             "front_along_path_m",
             "front_horizontal_m",
-            "front_speed_m_s"
+            "front_speed_m_s",
+            "leading_volume_along_path_m"
         ]
     );
     // The front advances; the straight distance is never more than the path's.
     assert!(rows.last().unwrap()[1] > rows[0][1], "{rows:?}");
     assert!(rows.iter().all(|r| r[2] <= r[1] + 1e-9));
+    // The leading-volume front (1 % of the reservoir beyond it) is empty
+    // until that much has passed the dam, then defined and behind the path's end.
+    let lead: Vec<f64> = rows.iter().map(|r| r[4]).filter(|v| !v.is_nan()).collect();
+    assert!(!lead.is_empty() && lead.len() < rows.len(), "{rows:?}");
+    assert!(
+        lead.iter()
+            .all(|&l| l > 0.0 && l <= f(&s["diagnostics"]["front"], "path_length_m"))
+    );
     let front = &s["diagnostics"]["front"];
     assert!(f(front, "path_length_m") > 400.0, "{front}");
     let text = std::fs::read_to_string(out.join("gauges.csv")).unwrap();

@@ -75,6 +75,25 @@ pub fn run(bin: &Path, case: &Path, out: &Path, args: &[&str]) -> Result<Outcome
     })
 }
 
+/// `dambreak check CASE ARGS...`: the plan as JSON.
+pub fn check(bin: &Path, case: &Path, args: &[&str]) -> Result<serde_json::Value, String> {
+    let output = Command::new(bin)
+        .arg("check")
+        .arg(case)
+        .args(args)
+        .current_dir(root())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", bin.display()))?;
+    if !output.status.success() {
+        return Err(format!(
+            "check {} {args:?}: {}",
+            case.display(),
+            String::from_utf8_lossy(&output.stderr)
+        ));
+    }
+    serde_json::from_slice(&output.stdout).map_err(|e| format!("check {}: {e}", case.display()))
+}
+
 /// Reads a frame CSV (`x,y,z,vx,vy,vz,rho,p`) as rows of numbers.
 pub fn read_frame(path: &Path) -> Result<Vec<[f64; 8]>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;

@@ -14,16 +14,21 @@
 //! over the first `MALPASSET_UNTIL_S` of flow (override with the environment
 //! variable `DAMBREAK_VALIDATE_RESOLUTION_MALPASSET_UNTIL`, seconds).
 //!
-//! What is compared is the distance the front has *reached* by time t (the
-//! running maximum of `front_along_path_m`): the raw front is the far end of
-//! the furthest path bin holding `min_particles` particles, and it steps back
-//! when a thin tongue thins below that count, which is noise of the
-//! definition, not of the flow. Before a run's first front sample the front
-//! has reached 0 m (no bin below the dam holds enough water yet).
+//! What is compared is the distance the *leading-volume* front has reached
+//! by time t (the running maximum of `front.csv`'s
+//! `leading_volume_along_path_m`): the point along the path beyond which
+//! `LEADING_FRACTION` of the reservoir's water lies, the same volume at both
+//! spacings. It integrates the water, so it means the same at any spacing.
+//! The particle-count front (the far end of the furthest bin holding
+//! `min_particles`) is shown beside it for information only: with the valley's
+//! thin leading tongue at these spacings, a bin holds a handful of particles,
+//! and the count front jumps between the tongue and the body, or a bend
+//! further down where a clump lands (the first quick runs: 124 m ahead for one
+//! 0.25 s sample), which is noise of the definition, not of the flow.
 
 use crate::Ctx;
-use crate::runner::{Outcome, mark, root, run};
-use dambreak_io::reference::{interpolate, read_curve};
+use crate::runner::{Outcome, check, mark, root, run};
+use dambreak_io::reference::interpolate;
 use std::path::Path;
 
 /// Tolerance on the largest difference of the reached distance, as a fraction
@@ -47,6 +52,11 @@ const FRONT_BINS: f64 = 1.0;
 /// front jumping whole bins from one to the next).
 const ARRIVAL_FRACTION: f64 = 0.10;
 const ARRIVAL_INTERVALS: f64 = 2.0;
+/// The leading-volume front has this share of the reservoir's water beyond
+/// it. Why 1 %: small enough to be the front (at the valley's 4 m spacing it
+/// is about 12 particles, a single clump's worth, so it still moves with the
+/// leading tongue), large enough that no lone particle moves it.
+const LEADING_FRACTION: f64 = 0.01;
 /// Mass balance `initial = now + outflow + sink`: mass is exact by
 /// construction (ARCHITECTURE.md), so only round-off is allowed.
 const MASS_TOL: f64 = 1e-9;
@@ -164,7 +174,53 @@ struct Resolution {
     spacing: f64,
     bin: f64,
     outcome: Outcome,
+    /// The particle-count front (information).
+    raw: Vec<(f64, f64)>,
+    /// The distance the leading-volume front has reached.
     reached: Vec<(f64, f64)>,
+}
+
+/// A curve: (time [s], distance [m]).
+type Curve = Vec<(f64, f64)>;
+
+/// `front.csv`'s count front and leading-volume front, each against time
+/// (the latter from its first defined sample).
+fn read_fronts(path: &Path) -> Result<(Curve, Curve), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or(format!("{}: no column {name}", path.display()))
+    };
+    let (t, raw, lead) = (
+        col("time_s")?,
+        col("front_along_path_m")?,
+        col("leading_volume_along_path_m")?,
+    );
+    let (mut count, mut leading) = (Vec::new(), Vec::new());
+    for (n, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let num = |k: usize| -> Result<Option<f64>, String> {
+            match cells.get(k).map(|c| c.trim()) {
+                None | Some("") => Ok(None),
+                Some(c) => c
+                    .parse()
+                    .map(Some)
+                    .map_err(|_| format!("{}:{}: `{c}` is not a number", path.display(), n + 2)),
+            }
+        };
+        let Some(time) = num(t)? else { continue };
+        if let Some(x) = num(raw)? {
+            count.push((time, x));
+        }
+        if let Some(x) = num(lead)? {
+            leading.push((time, x));
+        }
+    }
+    Ok((count, leading))
 }
 
 fn run_one(
@@ -191,17 +247,19 @@ fn run_one(
             outcome.summary["status"]
         ));
     }
-    let front = read_curve(&dir.join("front.csv"))?;
+    let (front, leading) = read_fronts(&dir.join("front.csv"))?;
     Ok(Resolution {
         label: format!("{spacing:.2} m"),
         spacing,
         bin,
         outcome,
-        reached: reached(&front),
+        raw: front,
+        reached: reached(&leading),
     })
 }
 
 /// A pair of runs of one case, compared; appends its part of the report.
+#[derive(Clone)]
 struct Pair<'a> {
     title: &'a str,
     case: &'a str,
@@ -229,6 +287,26 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
     // the furthest stretch of `coarse` metres holding the same volume.
     let (bin, min_fine) = front_threshold(p.coarse, p.fine, p.min_particles);
     let bin_set = format!("diagnostics.front.bin_m={bin}");
+    // The leading volume: a share of the reservoir's water on the coarse DEM
+    // grid, the same number for both runs.
+    let plan = check(
+        ctx.bin,
+        &case,
+        &["--set", &format!("scene.spacing_m={}", p.coarse)],
+    )?;
+    let water = plan["reservoir_volume_m3"].as_f64().unwrap_or(0.0)
+        + plan["terrain"]["initial_depth_volume_m3"]
+            .as_f64()
+            .unwrap_or(0.0);
+    if water <= 0.0 {
+        return Err(format!("{}: `check` reports no reservoir water", p.case));
+    }
+    let leading_volume = LEADING_FRACTION * water;
+    let mut both = p.both.clone();
+    both.push(format!(
+        "diagnostics.front.leading_volume_m3={leading_volume}"
+    ));
+    let p = &Pair { both, ..p.clone() };
     let mut coarse_sets = p.both.clone();
     coarse_sets.push(bin_set.clone());
     coarse_sets.push(format!(
@@ -263,7 +341,7 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
         p.title, p.case, p.until_s, p.coarse, p.fine
     ));
     report.push_str(
-        "| spacing | fluid particles | boundary | steps | wall [s] | front path [m] | front reached [m] | reached path end at [s] | mass balance | met |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| spacing | fluid particles | boundary | steps | wall [s] | front path [m] | leading front reached [m] | count front reached path end at [s] | mass balance | met |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in [&c, &f] {
         let s = &r.outcome.summary;
@@ -295,7 +373,7 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
     let ok = diff.max_abs_m <= allowed;
     met &= ok;
     report.push_str(&format!(
-        "\nFront reached against time, 0 to {:.1} s: largest difference {:.1} m (fine {} coarse) at t = {:.2} s, {:.1} % of the {:.0} m travelled; allowed {:.1} m (one bin of each run, {} + {} m, plus {:.0} % of the distance): {}.\n\n",
+        "\nLeading-volume front ({leading_volume:.0} m^3 beyond it) reached against time, 0 to {:.1} s: largest difference {:.1} m (fine {} coarse) at t = {:.2} s, {:.1} % of the {:.0} m travelled; allowed {:.1} m (one bin of each run, {} + {} m, plus {:.0} % of the distance): {}.\n\n",
         diff.until_s,
         diff.max_abs_m,
         if diff.signed_m >= 0.0 { "ahead of" } else { "behind" },
@@ -366,22 +444,21 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
         }
     }
     let png = out.join(format!("{}-fronts.png", p.key));
-    let raw = |run: &str| read_curve(&out.join(format!("{}-{run}", p.key)).join("front.csv"));
-    let (rc, rf) = (raw("coarse")?, raw("fine")?);
+    let (rc, rf) = (&c.raw, &f.raw);
     let labels = [
-        format!("raw front, {}", c.label),
-        format!("raw front, {}", f.label),
-        format!("reached, {}", c.label),
-        format!("reached, {}", f.label),
+        format!("count front, {}", c.label),
+        format!("count front, {}", f.label),
+        format!("leading-volume front reached, {}", c.label),
+        format!("leading-volume front reached, {}", f.label),
     ];
     let series = [
         dambreak_diagnostics::plot::Series {
             label: &labels[0],
-            points: &rc,
+            points: rc,
         },
         dambreak_diagnostics::plot::Series {
             label: &labels[1],
-            points: &rf,
+            points: rf,
         },
         dambreak_diagnostics::plot::Series {
             label: &labels[2],
@@ -404,7 +481,7 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
     )
     .map_err(|e| e.to_string())?;
     report.push_str(&format!(
-        "\nBoth fronts: [terrain-resolution/{0}-fronts.png](terrain-resolution/{0}-fronts.png). Spacing ratio {1:.3}; the spacings are {2} and {3} m; both fronts on {4} m bins, the furthest holding {5} and {6} particles (the same volume).\n\n",
+        "\nBoth fronts: [terrain-resolution/{0}-fronts.png](terrain-resolution/{0}-fronts.png). Spacing ratio {1:.3}; the spacings are {2} and {3} m; both fronts on {4} m bins; the count fronts (information) need {5} and {6} particles in a bin (the same volume).\n\n",
         p.key,
         c.spacing / f.spacing,
         c.spacing,
@@ -421,7 +498,8 @@ fn compare_pair(ctx: &Ctx, p: &Pair, report: &mut String) -> Result<bool, String
 pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     report.push_str("## terrain-resolution: the front at two resolutions\n\n");
     report.push_str(&format!(
-        "The distance the front has reached along the steepest-descent path from the dam (running maximum of `front.csv`), coarse against fine. Tolerances: largest difference <= one bin of each run + {:.0} % of the distance travelled; arrival time at 1/4, 1/2, 3/4 and all of the distance both reach within {:.0} % + {} front sampling intervals; mass balance <= {MASS_TOL:.0e} (reasons in `xtask/src/terrain_resolution.rs`).\n\n",
+        "The distance the leading-volume front (the point with {:.0} % of the reservoir's water beyond it) has reached along the steepest-descent path from the dam (running maximum of `front.csv`'s last column), coarse against fine. Tolerances: largest difference <= one bin of each run + {:.0} % of the distance travelled; arrival time at 1/4, 1/2, 3/4 and all of the distance both reach within {:.0} % + {} front sampling intervals; mass balance <= {MASS_TOL:.0e} (reasons in `xtask/src/terrain_resolution.rs`).\n\n",
+        100.0 * LEADING_FRACTION,
         100.0 * FRONT_FRACTION,
         100.0 * ARRIVAL_FRACTION,
         ARRIVAL_INTERVALS,

@@ -53,6 +53,10 @@ pub fn build(
             path,
             bin_m: f.bin_m.unwrap_or(spacing),
             min_particles: f.min_particles,
+            leading_volume_m3: f
+                .leading_volume_m3
+                .unwrap_or(0.01 * ground.flood_water_m3)
+                .max(f64::MIN_POSITIVE),
             interval_s: f.interval_s,
             dam: ground
                 .dam_line

@@ -3,6 +3,7 @@
 
 use crate::front::FrontTracker;
 use crate::scene;
+use dambreak_diagnostics::FluidSample;
 use dambreak_io::atomic::{OutputError, write_text};
 use dambreak_io::case::{Case, Format};
 use dambreak_io::frames::{self, Frame, FrameIndex};
@@ -366,6 +367,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let mut last_draw = Instant::now();
     let mut stopped_by = "end_time";
     let mut diagnostics_time = std::time::Duration::ZERO;
+    let mut volume = Vec::new();
     loop {
         let t = sim.time();
         if let Some(fr) = front.as_mut() {
@@ -378,7 +380,19 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         }
         if let Some(d) = flood.as_mut() {
             let o = Instant::now();
-            d.sample(t, &sim.fluid().pos, &sim.fluid().vel, &offset);
+            // The water a particle stands for is its mass at rest density.
+            let inv_rho0 = 1.0 / sim.params().eos.rho0;
+            let f = sim.fluid();
+            volume.clear();
+            volume.extend(f.mass.iter().map(|m| m * inv_rho0));
+            d.sample(&FluidSample {
+                time: t,
+                pos: &f.pos,
+                vel: &f.vel,
+                volume: &volume,
+                removed_m3: (sim.mass_outflow() + sim.mass_sink()) * inv_rho0,
+                offset,
+            });
             diagnostics_time += o.elapsed();
         }
         let front_done = stop_at_path_end

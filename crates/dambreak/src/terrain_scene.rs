@@ -66,9 +66,9 @@ impl TerrainReport {
             (self.reservoir_volume_m3, self.reservoir_particle_volume_m3)
         {
             let share = particles / grid;
-            if share < 0.8 {
+            if share < 0.9 {
                 w.push(format!(
-                    "the reservoir's particles stand for {:.0} % of its {grid:.4e} m^3: a column of depth d holds floor(d / s) particles (half a layer short on average, none where d < s), which at this spacing is a large part of the depth; a finer spacing_m holds more",
+                    "the reservoir's particles stand for {:.0} % of its {grid:.4e} m^3: water shallower than half a spacing holds no particle, and on steep banks the half spacing of clearance from the terrain holds none, which at this spacing is a large part of the reservoir; a finer spacing_m holds more",
                     100.0 * share
                 ));
             }
@@ -202,7 +202,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         ..Default::default()
     };
     let (mut res_vol, mut res_n, mut res_pvol) = (None, None, None);
-    let (mut depth_vol, mut depth_n) = (None, None);
+    let (mut depth_vol, mut depth_n, mut depth_pvol) = (None, None, None);
     let mut reservoir_mask = None;
     let mut dam_x = None;
     if let Some(r) = &t.reservoir {
@@ -211,7 +211,6 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
             .map_err(|e| format!("scene.reservoir: {e}"))?;
         let lattice = FillLattice {
             columns: fluid_columns,
-            z_ref: r.level_m,
         };
         let level = r.level_m;
         let f = fill::fill_particles(&dem, &region, &lattice, |_, _| Some(level));
@@ -242,13 +241,13 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
             .map_err(|e| format!("scene.initial_depth: {e}"))?;
         let lattice = FillLattice {
             columns: fluid_columns,
-            z_ref: 0.0,
         };
         let f = fill::fill_particles(&dem, &region, &lattice, |x, y| {
             Some(dem.elevation(x, y)? + depth.elevation(x, y)?)
         });
         depth_vol = Some(region.volume_m3);
         depth_n = Some(f.len());
+        depth_pvol = Some(f.particle_volume_m3());
         water.extend(f);
     }
     let (mut sea_vol, mut sea_mode, mut sea_n, mut sea_area) = (None, None, None, None);
@@ -273,7 +272,6 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
             SeaMode::Particles => {
                 let lattice = FillLattice {
                     columns: fluid_columns,
-                    z_ref: sea.level_m,
                 };
                 let level = sea.level_m;
                 let f = fill::fill_particles(&dem, &region, &lattice, |_, _| Some(level));
@@ -307,9 +305,9 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
     let g = params.gravity.norm();
 
     let mut fluid = FluidParticles::default();
-    for (p, top) in water.pos.iter().zip(&water.surface) {
+    for ((p, top), volume) in water.pos.iter().zip(&water.surface).zip(&water.volume) {
         let rho = setup::hydrostatic_density(&eos, g, top - p.z);
-        fluid.push_lattice(&[p - offset], dx, |_| rho);
+        fluid.push_with_volume(&[p - offset], *volume, |_| rho);
     }
     let mut boundary = BoundaryParticles::default();
     let local: Vec<Vec3> = terrain.pos.iter().map(|p| p - offset).collect();
@@ -391,6 +389,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
                 .map(|r| r.seed)
                 .or_else(|| t.initial_depth.as_ref().and_then(|d| d.seed)),
             sea_level: t.sea.as_ref().map(|s| s.level_m),
+            flood_water_m3: res_pvol.unwrap_or(0.0) + depth_pvol.unwrap_or(0.0),
             dem,
         }),
     })

@@ -3,15 +3,15 @@
 //! default), so no frame interval hides a peak.
 //!
 //! The depth is the particles' water volume per area: each particle spreads
-//! its volume (a cube of one spacing) over the cells within `MapGrid::radius`
+//! its volume (its mass over rho0) over the cells within `MapGrid::radius`
 //! with weights that sum to one, so the map holds exactly the particles'
 //! volume, and a thin sheet of particles gives a thin depth rather than a
 //! whole spacing. The speed of a cell is the volume-weighted mean speed of
 //! the water over it. Only touched cells are visited: the cost is
 //! proportional to the particles, not to the DEM.
 
+use crate::FluidSample;
 use crate::map_grid::MapGrid;
-use nalgebra::Vector3;
 
 /// The water at one cell in the latest sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,7 +26,6 @@ pub struct CellWater {
 
 /// Running maxima and first-arrival times on the map grid.
 pub struct FloodMaps {
-    particle_volume: f64,
     min_particles: u32,
     arrival_depth: f64,
     /// Per cell, NaN where the water never came.
@@ -47,13 +46,11 @@ pub struct FloodMaps {
 }
 
 impl FloodMaps {
-    /// Particles of `spacing` (each a cube of water); a cell is wet when at
-    /// least `min_particles` spread water onto it, and the wave has arrived
-    /// once its depth reaches `arrival_depth` [m].
-    pub fn new(grid: &MapGrid, spacing: f64, min_particles: u32, arrival_depth: f64) -> Self {
+    /// A cell is wet when at least `min_particles` spread water onto it, and
+    /// the wave has arrived once its depth reaches `arrival_depth` [m].
+    pub fn new(grid: &MapGrid, min_particles: u32, arrival_depth: f64) -> Self {
         let n = grid.len();
         Self {
-            particle_volume: spacing.powi(3),
             min_particles: min_particles.max(1),
             arrival_depth,
             max_depth: vec![f32::NAN; n],
@@ -70,16 +67,9 @@ impl FloodMaps {
         }
     }
 
-    /// Takes one sample of the fluid at `time`; positions are in the solver
-    /// frame, `offset` takes them to map coordinates.
-    pub fn sample(
-        &mut self,
-        grid: &MapGrid,
-        time: f64,
-        pos: &[Vector3<f64>],
-        vel: &[Vector3<f64>],
-        offset: &Vector3<f64>,
-    ) {
+    /// Takes one sample of the fluid (positions in the solver frame,
+    /// `fluid.offset` takes them to map coordinates).
+    pub fn sample(&mut self, grid: &MapGrid, fluid: &FluidSample<'_>) {
         self.sample_id = self.sample_id.wrapping_add(1);
         if self.sample_id == 0 {
             // After 2^32 samples: clear the stamps once rather than alias.
@@ -88,8 +78,9 @@ impl FloodMaps {
         }
         self.touched.clear();
         let id = self.sample_id;
-        let per_area = self.particle_volume / grid.dem().cell_area();
-        for (p, v) in pos.iter().zip(vel) {
+        let (time, offset) = (fluid.time, &fluid.offset);
+        let per_area = 1.0 / grid.dem().cell_area();
+        for ((p, v), volume) in fluid.pos.iter().zip(fluid.vel).zip(fluid.volume) {
             self.covered.clear();
             let mut total = 0.0;
             grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
@@ -105,7 +96,7 @@ impl FloodMaps {
             let speed = v.norm();
             for &(k, w) in &self.covered {
                 let k = k as usize;
-                let d = per_area * w / total;
+                let d = volume * per_area * w / total;
                 if self.stamp[k] != id {
                     self.stamp[k] = id;
                     self.depth[k] = 0.0;
@@ -208,6 +199,7 @@ pub struct MapExtent {
 mod tests {
     use super::*;
     use dambreak_terrain::synthetic;
+    use nalgebra::Vector3;
 
     /// A flat sheet of `layers` particle layers over [x0, x1] x [y0, y1]
     /// (1 m spacing, cell centres), moving at `v`.
@@ -235,10 +227,10 @@ mod tests {
         // Flat bed at z = 0, 1 m cells, particles 1 m apart.
         let dem = synthetic::plane(30, 20, 1.0, 0.0, 0.0, 0.0);
         let grid = MapGrid::new(&dem, 1.0);
-        let mut maps = FloodMaps::new(&grid, 1.0, 1, 0.5);
-        let zero = Vector3::zeros();
+        let mut maps = FloodMaps::new(&grid, 1, 0.5);
         let (pos, vel) = sheet(&dem, 0..20, 3, Vector3::new(3.0, 4.0, 0.0));
-        maps.sample(&grid, 1.0, &pos, &vel, &zero);
+        let ones = vec![1.0; pos.len()];
+        maps.sample(&grid, &FluidSample::new(1.0, &pos, &vel, &ones));
         // Inside the sheet: three layers of 1 m^3 per m^2 are 3 m of water.
         let (x, y) = dem.centre(10, 10);
         let k = grid.index_of(x, y).unwrap();
@@ -253,7 +245,7 @@ mod tests {
         assert!((total - pos.len() as f64).abs() < 1e-6, "{total}");
         // Then one layer: the current depth drops, the maximum stays.
         let (one, v1) = sheet(&dem, 0..20, 1, Vector3::zeros());
-        maps.sample(&grid, 2.0, &one, &v1, &zero);
+        maps.sample(&grid, &FluidSample::new(2.0, &one, &v1, &ones));
         assert!((maps.water_at(&grid, k).unwrap().depth - 1.0).abs() < 1e-9);
         assert!((maps.max_depth_at(k).unwrap() - 3.0).abs() < 1e-6);
         assert!((maps.max_speed()[k] - 5.0).abs() < 1e-6);
@@ -264,7 +256,7 @@ mod tests {
             .unwrap();
         assert!(maps.max_depth()[far].is_nan());
         // Then nothing: the cell is dry now.
-        maps.sample(&grid, 3.0, &[], &[], &zero);
+        maps.sample(&grid, &FluidSample::new(3.0, &[], &[], &[]));
         assert!(maps.water_at(&grid, k).is_none());
         let e = maps.extent(&grid);
         // (At the raster's border a particle's water stays on the raster, so
@@ -277,19 +269,28 @@ mod tests {
     fn a_lone_particle_is_a_thin_layer_and_arrival_waits_for_the_threshold() {
         let dem = synthetic::plane(10, 10, 1.0, 0.0, 0.0, 0.0);
         let grid = MapGrid::new(&dem, 1.0);
-        let mut maps = FloodMaps::new(&grid, 1.0, 1, 0.8);
+        let mut maps = FloodMaps::new(&grid, 1, 0.8);
         let (x, y) = dem.centre(5, 5);
         let k = grid.index_of(x, y).unwrap();
-        let zero = Vector3::zeros();
         let v = [Vector3::zeros(); 4];
+        let ones = [1.0; 4];
         // One 1 m^3 particle spread over its cell and the neighbours: less
         // than 1 m deep (0.69 m at its own cell).
-        maps.sample(&grid, 1.0, &[Vector3::new(x, y, 0.5)], &v[..1], &zero);
+        maps.sample(
+            &grid,
+            &FluidSample::new(1.0, &[Vector3::new(x, y, 0.5)], &v[..1], &ones[..1]),
+        );
         let d = maps.water_at(&grid, k).unwrap().depth;
         assert!(d > 0.5 && d < 0.8, "{d}");
         assert!(maps.arrival_time()[k].is_nan(), "below the 0.8 m threshold");
         let column: Vec<_> = (0..4).map(|i| Vector3::new(x, y, 0.5 + i as f64)).collect();
-        maps.sample(&grid, 2.0, &column, &v, &zero);
+        maps.sample(&grid, &FluidSample::new(2.0, &column, &v, &ones));
         assert_eq!(maps.arrival_time()[k], 2.0);
+        // A particle standing for half the water gives half the depth.
+        maps.sample(
+            &grid,
+            &FluidSample::new(3.0, &[Vector3::new(x, y, 0.5)], &v[..1], &[0.5]),
+        );
+        assert!((maps.water_at(&grid, k).unwrap().depth - 0.5 * d).abs() < 1e-12);
     }
 }

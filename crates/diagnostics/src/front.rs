@@ -8,7 +8,17 @@
 //! Water still behind the dam line is not the flood: a reservoir arm that
 //! lies beside the path downstream would otherwise count as the front at
 //! t = 0, so particles on the reservoir's side of the dam line are left out.
+//!
+//! A second front needs no threshold per bin: the *leading-volume* front is
+//! the distance along the path beyond which a given volume of water lies
+//! (water that has left the scene counts as beyond the path's end),
+//! interpolated within its bin. It is an integral of the water, so a thin
+//! tongue that holds fewer particles per bin than `min_particles`, or a clump
+//! that lands a bend further down, moves it by its own volume only. That makes
+//! it the one to compare between resolutions, where a particle-count
+//! threshold means a different depth at each spacing.
 
+use crate::FluidSample;
 use crate::map_grid::MapGrid;
 use dambreak_terrain::polyline::Polyline;
 use nalgebra::Vector3;
@@ -23,6 +33,9 @@ pub struct FrontSample {
     pub horizontal_m: f64,
     /// d(along) / dt between this sample and the previous one [m/s].
     pub speed_m_s: f64,
+    /// The leading-volume front along the path [m], if that much water has
+    /// passed the dam.
+    pub leading_along_path_m: Option<f64>,
 }
 
 /// The dam line and a point on its reservoir side: particles on that side
@@ -67,10 +80,20 @@ pub struct FrontAlongPath {
     nearest: Vec<u32>,
     bin: f64,
     min_particles: usize,
+    /// Volume beyond the leading-volume front [m^3].
+    leading_volume: f64,
     interval: f64,
     next: f64,
     dam: Option<DamSide>,
     pub samples: Vec<FrontSample>,
+}
+
+/// The water along the path in one sample.
+struct Bins {
+    count: Vec<usize>,
+    /// The furthest distance along the path in each bin [m].
+    furthest: Vec<f64>,
+    volume: Vec<f64>,
 }
 
 impl FrontAlongPath {
@@ -89,11 +112,18 @@ impl FrontAlongPath {
             nearest,
             bin,
             min_particles: min_particles.max(1),
+            leading_volume: f64::INFINITY,
             interval,
             next: 0.0,
             dam: None,
             samples: Vec::new(),
         }
+    }
+
+    /// Tracks the leading-volume front too, with `volume` beyond it [m^3].
+    pub fn with_leading_volume(mut self, volume: f64) -> Self {
+        self.leading_volume = volume;
+        self
     }
 
     /// Leaves out the water on the reservoir's side of the dam line.
@@ -118,20 +148,16 @@ impl FrontAlongPath {
         time + 1e-12 >= self.next
     }
 
-    /// Records the front (positions in the solver frame, `offset` to map
-    /// coordinates) if a sample is due; returns it.
-    pub fn sample(
-        &mut self,
-        grid: &MapGrid,
-        time: f64,
-        pos: &[Vector3<f64>],
-        offset: &Vector3<f64>,
-    ) -> Option<FrontSample> {
+    /// Records the front if a sample is due; returns it.
+    pub fn sample(&mut self, grid: &MapGrid, fluid: &FluidSample<'_>) -> Option<FrontSample> {
+        let time = fluid.time;
         if !self.due(time) {
             return None;
         }
         self.next += self.interval * ((time - self.next) / self.interval + 1.0).floor().max(1.0);
-        let along = self.front(grid, pos, offset)?;
+        let bins = self.bins(grid, fluid.pos, fluid.volume, &fluid.offset);
+        let along = self.threshold_front(&bins)?;
+        let leading = self.leading_front(&bins, fluid.removed_m3);
         let v = self.vertex_at(along);
         let start = self.vertices[0];
         let horizontal = ((v.0 - start.0).powi(2) + (v.1 - start.1).powi(2)).sqrt();
@@ -144,6 +170,7 @@ impl FrontAlongPath {
             along_path_m: along,
             horizontal_m: horizontal,
             speed_m_s: speed,
+            leading_along_path_m: leading,
         };
         self.samples.push(s);
         Some(s)
@@ -156,10 +183,54 @@ impl FrontAlongPath {
         pos: &[Vector3<f64>],
         offset: &Vector3<f64>,
     ) -> Option<f64> {
-        let bins = self.along.len();
-        let mut count = vec![0usize; bins];
-        let mut furthest = vec![f64::NEG_INFINITY; bins];
-        for p in pos {
+        let ones = vec![1.0; pos.len()];
+        self.threshold_front(&self.bins(grid, pos, &ones, offset))
+    }
+
+    /// The furthest particle of the furthest bin holding `min_particles`.
+    fn threshold_front(&self, bins: &Bins) -> Option<f64> {
+        (0..bins.count.len())
+            .rev()
+            .find(|&i| bins.count[i] >= self.min_particles)
+            .map(|i| bins.furthest[i])
+    }
+
+    /// Where `leading_volume` lies beyond, counting `removed` beyond the end;
+    /// linear within the bin (which spans half a bin either side of its vertex).
+    fn leading_front(&self, bins: &Bins, removed: f64) -> Option<f64> {
+        let mut beyond = removed;
+        if beyond >= self.leading_volume {
+            return Some(self.length());
+        }
+        for i in (0..bins.volume.len()).rev() {
+            let v = bins.volume[i];
+            if beyond + v >= self.leading_volume {
+                let end = (self.along[i] + 0.5 * self.bin).min(self.length());
+                let start = (self.along[i] - 0.5 * self.bin).max(0.0);
+                let share = (self.leading_volume - beyond) / v;
+                return Some(end - share * (end - start));
+            }
+            beyond += v;
+        }
+        None
+    }
+
+    /// Counts, furthest distances and volumes per bin; positions in the
+    /// solver frame plus `offset` = map coordinates.
+    fn bins(
+        &self,
+        grid: &MapGrid,
+        pos: &[Vector3<f64>],
+        volume: &[f64],
+        offset: &Vector3<f64>,
+    ) -> Bins {
+        let n = self.along.len();
+        let mut bins = Bins {
+            count: vec![0; n],
+            furthest: vec![f64::NEG_INFINITY; n],
+            volume: vec![0.0; n],
+        };
+        for (p, vol) in pos.iter().zip(volume) {
             let (x, y) = (p.x + offset.x, p.y + offset.y);
             if self.dam.as_ref().is_some_and(|d| d.is_upstream(x, y)) {
                 continue;
@@ -171,14 +242,12 @@ impl FrontAlongPath {
             if v == u32::MAX {
                 continue;
             }
-            let (i, a) = (v as usize, self.along[v as usize]);
-            count[i] += 1;
-            furthest[i] = furthest[i].max(a);
+            let i = v as usize;
+            bins.count[i] += 1;
+            bins.furthest[i] = bins.furthest[i].max(self.along[i]);
+            bins.volume[i] += vol;
         }
-        (0..bins)
-            .rev()
-            .find(|&i| count[i] >= self.min_particles)
-            .map(|i| furthest[i])
+        bins
     }
 
     /// The resampled vertex nearest to a distance along the path.
@@ -187,12 +256,18 @@ impl FrontAlongPath {
         self.vertices[i]
     }
 
-    /// `front.csv`: time_s,front_along_path_m,front_horizontal_m,front_speed_m_s.
+    /// `front.csv`: time_s,front_along_path_m,front_horizontal_m,front_speed_m_s,leading_volume_along_path_m
+    /// (the last empty until that much water has passed the dam).
     pub fn csv(&self) -> String {
-        let mut s = String::from("time_s,front_along_path_m,front_horizontal_m,front_speed_m_s\n");
+        let mut s = String::from(
+            "time_s,front_along_path_m,front_horizontal_m,front_speed_m_s,leading_volume_along_path_m\n",
+        );
         for f in &self.samples {
+            let leading = f
+                .leading_along_path_m
+                .map_or(String::new(), |v| v.to_string());
             s.push_str(&format!(
-                "{},{},{},{}\n",
+                "{},{},{},{},{leading}\n",
                 f.time_s, f.along_path_m, f.horizontal_m, f.speed_m_s
             ));
         }
@@ -386,23 +461,81 @@ mod tests {
             }
         }
         pos.push(Vector3::new(b.xmin + 150.0, yc + 19.0, 0.5));
-        let s = front.sample(&grid, 0.0, &pos, &Vector3::zeros()).unwrap();
+        let (vel, ones) = (vec![Vector3::zeros(); 200], vec![1.0; 200]);
+        fn at<'a>(
+            t: f64,
+            pos: &'a [Vector3<f64>],
+            vel: &'a [Vector3<f64>],
+            ones: &'a [f64],
+        ) -> FluidSample<'a> {
+            FluidSample::new(t, pos, &vel[..pos.len()], &ones[..pos.len()])
+        }
+        let s = front.sample(&grid, &at(0.0, &pos, &vel, &ones)).unwrap();
         assert!((s.along_path_m - 120.0).abs() <= 2.0, "{s:?}");
         let straight = (100.0f64.powi(2) + 20.0f64.powi(2)).sqrt();
         assert!((s.horizontal_m - straight).abs() <= 2.5, "{s:?}");
         // Not due again before the interval; then the speed is the difference.
-        assert!(front.sample(&grid, 0.5, &pos, &Vector3::zeros()).is_none());
+        assert!(front.sample(&grid, &at(0.5, &pos, &vel, &ones)).is_none());
         for j in 21..=30 {
             for dx in [-1.0, 0.0, 1.0] {
                 pos.push(Vector3::new(b.xmin + 150.0 + dx, yc - 20.0 + j as f64, 0.5));
             }
         }
-        let s2 = front.sample(&grid, 1.0, &pos, &Vector3::zeros()).unwrap();
+        let s2 = front.sample(&grid, &at(1.0, &pos, &vel, &ones)).unwrap();
         assert!((s2.speed_m_s - 10.0).abs() <= 2.5, "{s2:?}");
         assert!(
             front
                 .csv()
-                .starts_with("time_s,front_along_path_m,front_horizontal_m,front_speed_m_s\n")
+                .starts_with("time_s,front_along_path_m,front_horizontal_m,front_speed_m_s,leading_volume_along_path_m\n")
+        );
+        // No leading volume was asked for: that column stays empty.
+        assert!(s2.leading_along_path_m.is_none());
+    }
+
+    #[test]
+    fn the_leading_volume_front_integrates_the_water_ahead() {
+        let (dem, grid, path) = setup();
+        let b = dem.bounds();
+        let yc = 0.5 * (b.ymin + b.ymax);
+        // Two particles of 0.5 m^3 per metre along the first 60 m of the
+        // path, then a thin tongue of one 0.1 m^3 particle per metre to 80 m:
+        // the count front (3 per 2 m bin) stops at 60 m; 1 m^3 ahead of the leading front
+        // puts it 10 m into the tongue; 2.5 m^3 with 0.5 m^3 already gone
+        // into a sink is 20 m in.
+        let mut pos = Vec::new();
+        let mut volume = Vec::new();
+        for i in 0..80 {
+            pos.push(Vector3::new(b.xmin + 50.5 + i as f64, yc - 20.0, 0.5));
+            volume.push(if i < 60 { 0.5 } else { 0.1 });
+            if i < 60 {
+                pos.push(Vector3::new(b.xmin + 50.5 + i as f64, yc - 20.5, 0.5));
+                volume.push(0.5);
+            }
+        }
+        let vel = vec![Vector3::zeros(); pos.len()];
+        let mut sample = FluidSample::new(0.0, &pos, &vel, &volume);
+        let mut front = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_leading_volume(1.0);
+        let s = front.sample(&grid, &sample).unwrap();
+        assert!((s.along_path_m - 60.0).abs() <= 1.0, "{s:?}");
+        let lead = s.leading_along_path_m.unwrap();
+        assert!((lead - 70.0).abs() <= 1.0, "{lead}");
+        sample.removed_m3 = 0.5;
+        sample.time = 1.0;
+        let mut front = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_leading_volume(1.5);
+        let lead = front
+            .sample(&grid, &sample)
+            .unwrap()
+            .leading_along_path_m
+            .unwrap();
+        assert!((lead - 70.0).abs() <= 1.0, "{lead}");
+        // More water ahead than there is: none yet.
+        let mut front = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_leading_volume(100.0);
+        assert!(
+            front
+                .sample(&grid, &sample)
+                .unwrap()
+                .leading_along_path_m
+                .is_none()
         );
     }
 }

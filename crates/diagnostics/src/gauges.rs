@@ -183,7 +183,7 @@ mod tests {
     fn a_gauge_records_its_series_maximum_and_arrival() {
         let dem = synthetic::plane(20, 20, 1.0, 0.0, 0.0, 2.0);
         let grid = MapGrid::new(&dem, 1.0);
-        let mut maps = FloodMaps::new(&grid, 1.0, 1, 0.5);
+        let mut maps = FloodMaps::new(&grid, 1, 0.5);
         let (x, y) = dem.centre(10, 10);
         let points = vec![
             GaugePoint {
@@ -199,7 +199,6 @@ mod tests {
         ];
         let mut g = Gauges::new(&grid, points, 0.5, 1.0);
         assert_eq!(g.off_grid(), vec!["far"]);
-        let zero = Vector3::zeros();
         // Dry at t = 0, then a sheet of water over the whole DEM one, two and
         // one layers deep (1 m^3 particles on the 1 m cell centres).
         for (t, n) in [(0.0, 0usize), (0.5, 1), (1.0, 2), (2.0, 1)] {
@@ -211,7 +210,8 @@ mod tests {
                 }
             }
             let v = vec![Vector3::new(1.0, 0.0, 0.0); pos.len()];
-            maps.sample(&grid, t, &pos, &v, &zero);
+            let ones = vec![1.0; pos.len()];
+            maps.sample(&grid, &crate::FluidSample::new(t, &pos, &v, &ones));
             g.sample(&grid, &maps, t);
         }
         let s = &g.summaries()[0];

@@ -13,14 +13,15 @@
 //! - [`probes`]: pressure sensors and wave gauges at points (`probes.csv`),
 //!   for laboratory cases such as SPHERIC test 2; tank or terrain alike.
 //!
-//! It knows nothing of the solver: a sample is the fluid's positions and
-//! velocities (solver frame plus an offset to map coordinates).
+//! It knows nothing of the solver: a sample ([`FluidSample`]) is the fluid's
+//! positions, velocities and the water volume each particle stands for
+//! (solver frame plus an offset to map coordinates).
 //!
 //! ```no_run
-//! # use dambreak_diagnostics::{Diagnostics, DiagnosticsConfig};
-//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f64>]) {
+//! # use dambreak_diagnostics::{Diagnostics, DiagnosticsConfig, FluidSample};
+//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f64>], volume: &[f64]) {
 //! let mut d = Diagnostics::new(dem, DiagnosticsConfig::new(20.0));
-//! d.sample(0.0, pos, vel, &nalgebra::Vector3::zeros());
+//! d.sample(&FluidSample::new(0.0, pos, vel, volume));
 //! let summary = d.finish(std::path::Path::new("out")).unwrap();
 //! # }
 //! ```
@@ -59,6 +60,41 @@ pub enum DiagnosticsError {
     },
 }
 
+/// The fluid as the diagnostics see it at one time.
+#[derive(Clone, Copy, Debug)]
+pub struct FluidSample<'a> {
+    pub time: f64,
+    /// Positions in the solver frame [m].
+    pub pos: &'a [Vector3<f64>],
+    pub vel: &'a [Vector3<f64>],
+    /// The water each particle stands for, its mass over rho0 [m^3].
+    pub volume: &'a [f64],
+    /// Water that has left the scene so far (sinks, open edges) [m^3]: the
+    /// leading-volume front counts it as beyond the end of its path.
+    pub removed_m3: f64,
+    /// Solver frame to map coordinates.
+    pub offset: Vector3<f64>,
+}
+
+impl<'a> FluidSample<'a> {
+    /// Particles in map coordinates, nothing removed.
+    pub fn new(
+        time: f64,
+        pos: &'a [Vector3<f64>],
+        vel: &'a [Vector3<f64>],
+        volume: &'a [f64],
+    ) -> Self {
+        Self {
+            time,
+            pos,
+            vel,
+            volume,
+            removed_m3: 0.0,
+            offset: Vector3::zeros(),
+        }
+    }
+}
+
 /// The front tracker's settings.
 #[derive(Clone, Debug)]
 pub struct FrontConfig {
@@ -66,6 +102,9 @@ pub struct FrontConfig {
     /// Bin width along the path [m].
     pub bin_m: f64,
     pub min_particles: usize,
+    /// The leading-volume front is where this much water lies beyond it
+    /// along the path [m^3] (see [`front`]).
+    pub leading_volume_m3: f64,
     pub interval_s: f64,
     /// Water on the reservoir's side of this dam line is not the front.
     pub dam: Option<front::DamSide>,
@@ -75,7 +114,8 @@ pub struct FrontConfig {
 /// gauges read.
 #[derive(Clone, Debug)]
 pub struct DiagnosticsConfig {
-    /// Fluid particle spacing [m]: a particle stands for a cube this size.
+    /// Fluid particle spacing [m]: a particle's water is spread over 1.5
+    /// spacings of the map.
     pub spacing: f64,
     /// Particles over a cell that make it wet.
     pub min_particles: u32,
@@ -172,9 +212,10 @@ pub struct Diagnostics {
 impl Diagnostics {
     pub fn new(dem: &Dem, cfg: DiagnosticsConfig) -> Self {
         let grid = MapGrid::new(dem, cfg.spacing);
-        let maps = FloodMaps::new(&grid, cfg.spacing, cfg.min_particles, cfg.arrival_depth_m);
+        let maps = FloodMaps::new(&grid, cfg.min_particles, cfg.arrival_depth_m);
         let front = cfg.front.as_ref().map(|f| {
             FrontAlongPath::new(&grid, &f.path, f.bin_m, f.min_particles, f.interval_s)
+                .with_leading_volume(f.leading_volume_m3)
                 .with_dam(f.dam.clone())
         });
         let mut points = cfg.gauges.clone();
@@ -217,27 +258,20 @@ impl Diagnostics {
         self.reached_end
     }
 
-    /// Samples the fluid at `time` (positions in the solver frame plus
-    /// `offset` = map coordinates). Call it after every step; it does only
-    /// what is due.
-    pub fn sample(
-        &mut self,
-        time: f64,
-        pos: &[Vector3<f64>],
-        vel: &[Vector3<f64>],
-        offset: &Vector3<f64>,
-    ) {
+    /// Samples the fluid. Call it after every step; it does only what is due.
+    pub fn sample(&mut self, fluid: &FluidSample<'_>) {
         let started = Instant::now();
+        let (time, pos, vel, offset) = (fluid.time, fluid.pos, fluid.vel, &fluid.offset);
         if time + 1e-12 >= self.next_sample {
             let dt = self.cfg.sample_interval_s;
             if dt > 0.0 {
                 self.next_sample += dt * ((time - self.next_sample) / dt + 1.0).floor().max(1.0);
             }
-            self.maps.sample(&self.grid, time, pos, vel, offset);
+            self.maps.sample(&self.grid, fluid);
             self.gauges.sample(&self.grid, &self.maps, time);
         }
         if let Some(f) = self.front.as_mut() {
-            if let Some(s) = f.sample(&self.grid, time, pos, offset) {
+            if let Some(s) = f.sample(&self.grid, fluid) {
                 if self.reached_end.is_none() && s.along_path_m >= f.length() - self.cfg.spacing {
                     self.reached_end = Some(time);
                 }
@@ -301,6 +335,11 @@ impl Diagnostics {
                 .iter()
                 .map(|s| (s.time_s, s.horizontal_m))
                 .collect();
+            let leading: Vec<(f64, f64)> = f
+                .samples
+                .iter()
+                .filter_map(|s| s.leading_along_path_m.map(|l| (s.time_s, l)))
+                .collect();
             let p = plots_dir.join("front.png");
             plot::line_plot(
                 &p,
@@ -315,6 +354,10 @@ impl Diagnostics {
                     plot::Series {
                         label: "straight horizontal",
                         points: &horizontal,
+                    },
+                    plot::Series {
+                        label: "leading volume, along the path",
+                        points: &leading,
                     },
                 ],
             )?;

@@ -469,6 +469,10 @@ pub struct FrontPath {
     pub bin_m: Option<f64>,
     /// Default 5.
     pub min_particles: usize,
+    /// The leading-volume front (`front.csv`'s last column) is where this
+    /// much water lies beyond it along the path [m^3]. Default: 1 % of the
+    /// reservoir's and the initial-depth fill's water.
+    pub leading_volume_m3: Option<f64>,
     /// Default 1 s.
     pub interval_s: f64,
     /// End the run when the front reaches the end of the path (for a
@@ -482,6 +486,7 @@ impl Default for FrontPath {
             path: PathChoice::SteepestDescent,
             bin_m: None,
             min_particles: 5,
+            leading_volume_m3: None,
             interval_s: 1.0,
             stop_at_path_end: false,
         }
@@ -832,6 +837,9 @@ impl Diagnostics {
             }
             if f.min_particles == 0 {
                 return fields.bad("front.min_particles", "0".into(), "at least 1");
+            }
+            if let Some(v) = f.leading_volume_m3 {
+                fields.positive("front.leading_volume_m3", v)?;
             }
             if let PathChoice::Polyline(p) = &f.path {
                 if p.len() < 2 || p.iter().any(|q| !(q.0.is_finite() && q.1.is_finite())) {

@@ -95,15 +95,9 @@ fn run() -> Result<(), String> {
         let dam = Polyline::new(line).map_err(|e| e.to_string())?;
         let t = Instant::now();
         let region = reservoir_region(&dem, level, seed, &dam).map_err(|e| e.to_string())?;
-        let fill = fill_particles(
-            &dem,
-            &region,
-            &FillLattice {
-                columns: lattice,
-                z_ref: level,
-            },
-            |_, _| Some(level),
-        );
+        let fill = fill_particles(&dem, &region, &FillLattice { columns: lattice }, |_, _| {
+            Some(level)
+        });
         println!(
             "  reservoir to {level} m: {:.4e} m^3 on the grid ({} cells); {} particles standing for {:.4e} m^3; {:.3} s",
             region.volume_m3,

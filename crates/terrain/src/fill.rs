@@ -1,15 +1,21 @@
 //! Water at rest over the terrain: a reservoir behind a dam line, the sea,
-//! or a prescribed depth raster, as fluid particles on a regular lattice.
+//! or a prescribed depth raster, as fluid particles in columns.
 //!
 //! The wet region is found on the DEM grid first (a flood fill from a seed
 //! cell over cells below the water level, never stepping across the dam
 //! line), which gives the water volume exactly at the DEM's resolution. The
-//! particles are then placed on the fluid lattice: columns over wet cells,
-//! layers from half a spacing below the water surface down to the lowest
-//! point that keeps half a spacing of clearance from the terrain (the
-//! boundary particles are half a spacing below the DEM, see `boundary`, so
-//! that is a spacing from them, and each particle's cube of water then
-//! reaches down to the DEM).
+//! particles are then placed in columns over wet cells, on the fluid's
+//! horizontal lattice. Each column's water runs from its floor to the
+//! surface, and the floor is half a spacing below the lowest point that keeps
+//! half a spacing of clearance from the terrain (on flat ground: the DEM
+//! itself; the boundary particles are half a spacing below the DEM, see
+//! `boundary`, so the lowest fluid particle is a spacing from them). A column
+//! of depth d holds n = round(d / s) particles, d / n apart, each standing for
+//! s^2 d / n of water: the column's volume exactly, whatever the spacing, on
+//! a lattice that follows the bed (stretched by at most a factor 1 +- 1/(2n)
+//! vertically). A whole-layer lattice would hold floor(d / s) particles, half
+//! a layer short on average: Malpasset's reservoir at 20 m would have held 56
+//! % of its water.
 
 use crate::dem::Dem;
 use crate::error::TerrainError;
@@ -52,12 +58,17 @@ pub struct WetRegion {
 }
 
 /// Fluid particles at rest, in map coordinates, with the water surface
-/// above each (for the hydrostatic initial density).
+/// above each (for the hydrostatic initial density) and the volume of water
+/// each stands for.
 #[derive(Clone, Debug, Default)]
 pub struct FluidFill {
     pub pos: Vec<Vector3<f64>>,
     /// Free-surface elevation above the particle [m].
     pub surface: Vec<f64>,
+    /// Volume of water the particle stands for, s^2 times its column's
+    /// vertical spacing [m^3].
+    pub volume: Vec<f64>,
+    /// The horizontal spacing s [m].
     pub spacing: f64,
 }
 
@@ -68,13 +79,14 @@ impl FluidFill {
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
     }
-    /// Volume the particles stand for, n s^3 [m^3].
+    /// Volume the particles stand for [m^3].
     pub fn particle_volume_m3(&self) -> f64 {
-        self.len() as f64 * self.spacing.powi(3)
+        self.volume.iter().sum()
     }
     pub fn extend(&mut self, other: FluidFill) {
         self.pos.extend(other.pos);
         self.surface.extend(other.surface);
+        self.volume.extend(other.volume);
     }
 }
 
@@ -343,13 +355,11 @@ pub fn depth_region(
 pub struct FillLattice {
     /// The horizontal lattice (the boundary's).
     pub columns: ColumnLattice,
-    /// Particle layers sit at `z_ref + (k + 1/2) s`, so a water surface at
-    /// `z_ref` is represented exactly.
-    pub z_ref: f64,
 }
 
 /// Fluid particles over the wet cells, under the surface `surface(x, y)`,
-/// at least half a spacing from the terrain (measured in 3D).
+/// at least half a spacing from the terrain (measured in 3D), holding each
+/// column's volume exactly (module docs).
 pub fn fill_particles(
     dem: &Dem,
     region: &WetRegion,
@@ -366,19 +376,24 @@ pub fn fill_particles(
             if !region.mask.contains(dem, x, y) {
                 return out;
             }
-            let (Some(bed), Some(top)) = (dem.elevation(x, y), surface(x, y)) else {
+            let (Some(lowest), Some(top)) =
+                (lowest_clear_centre(dem, x, y, 0.5 * s), surface(x, y))
+            else {
                 return out;
             };
-            // Highest layer whose cube ends at or below the surface.
-            let mut kz = ((top - lattice.z_ref) / s - 0.5 + 1e-9).floor();
-            loop {
-                let z = lattice.z_ref + (kz + 0.5) * s;
-                if z < bed + 0.5 * s || !clear_of_terrain(dem, x, y, z, 0.5 * s) {
-                    break;
-                }
-                out.pos.push(Vector3::new(x, y, z));
+            let floor = lowest - 0.5 * s;
+            let depth = top - floor;
+            let n = (depth / s).round();
+            if n < 1.0 {
+                return out;
+            }
+            // The lowest particle stays at `lowest` (clear of the terrain);
+            // the column is d / n apart from there up.
+            let dz = depth / n;
+            for k in 0..n as usize {
+                out.pos.push(Vector3::new(x, y, lowest + k as f64 * dz));
                 out.surface.push(top);
-                kz -= 1.0;
+                out.volume.push(s * s * dz);
             }
             out
         })
@@ -393,28 +408,34 @@ pub fn fill_particles(
     fill
 }
 
-/// Whether (x, y, z) is at least `s` from every surface point within a
-/// horizontal radius `s` (sampled every s/4), so no particle starts closer
-/// than that to sloping terrain.
-fn clear_of_terrain(dem: &Dem, x: f64, y: f64, z: f64, s: f64) -> bool {
-    const N: i32 = 4;
-    let step = s / N as f64;
+/// The lowest height above (x, y) at which a particle is at least `r` from
+/// every surface point within a horizontal radius `r` (sampled every r/8),
+/// so no particle starts closer than that to sloping terrain; None where
+/// there is no data under (x, y). On flat ground it is the DEM plus `r`.
+fn lowest_clear_centre(dem: &Dem, x: f64, y: f64, r: f64) -> Option<f64> {
+    const N: i32 = 8;
+    let step = r / N as f64;
+    let straight_above = dem.elevation(x, y)? + r;
+    let mut lowest = straight_above;
     for j in -N..=N {
         for i in -N..=N {
             let (dx, dy) = (i as f64 * step, j as f64 * step);
             let r2 = dx * dx + dy * dy;
-            if r2 > s * s {
+            if r2 > r * r {
                 continue;
             }
             if let Some(zt) = dem.elevation(x + dx, y + dy) {
-                let dz = z - zt;
-                if dz < 0.0 || r2 + dz * dz < s * s * (1.0 - 1e-9) {
-                    return false;
-                }
+                lowest = lowest.max(zt + (r * r - r2).sqrt());
             }
         }
     }
-    true
+    if lowest == straight_above {
+        return Some(lowest);
+    }
+    // On a slope the true maximum can lie between samples, higher by about
+    // step^2 / (2 r cos^3 of the slope); step^2 / r (= r / 64) covers slopes
+    // up to 50 degrees.
+    Some(lowest + step * step / r)
 }
 
 #[cfg(test)]
@@ -449,35 +470,61 @@ mod tests {
         let s = 2.0;
         let lattice = FillLattice {
             columns: ColumnLattice::over(&dem, s, 0),
-            z_ref: level,
         };
         let fill = fill_particles(&dem, &sea, &lattice, |_, _| Some(level));
         assert!(fill.len() > 100);
-        for p in &fill.pos {
+        for (p, v) in fill.pos.iter().zip(&fill.volume) {
             let bed = dem.elevation(p.x, p.y).unwrap();
-            assert!(p.z >= bed + 0.5 * s - 1e-9 && p.z <= level - 0.5 * s + 1e-9);
-            // Lattice-aligned in z.
-            let k = (p.z - level) / s - 0.5;
-            assert!((k - k.round()).abs() < 1e-9);
+            assert!(p.z >= bed + 0.5 * s - 1e-9 && p.z <= level + 1e-9);
+            // The vertical spacing of any column with two or more particles
+            // is within 3/4 .. 5/4 of s; a single particle stands for 1/2 .. 3/2 s of depth.
+            assert!(*v >= 0.5 * s.powi(3) - 1e-9 && *v < 1.5 * s.powi(3), "{v}");
         }
-        // The lowest cube of a column reaches down to the DEM (the boundary is
-        // half a spacing below it), but a column of depth d holds floor(d / s)
-        // particles: on average half a layer short. With at most 4 layers
-        // here that is about a quarter of the volume, and it shrinks as the
-        // spacing does.
+        // The columns hold the water: at most the slope's clearance wedge
+        // under each column is lost, and that shrinks with the spacing. (A
+        // whole-layer lattice, floor(d / s) layers per column, held 73 % at
+        // s = 2 and 86 % at s = 1 here.)
         let ratio = |s: f64| {
             let lattice = FillLattice {
                 columns: ColumnLattice::over(&dem, s, 0),
-                z_ref: level,
             };
             fill_particles(&dem, &sea, &lattice, |_, _| Some(level)).particle_volume_m3()
                 / sea.volume_m3
         };
         let (coarse, fine) = (ratio(s), ratio(0.5 * s));
+        eprintln!("held {coarse} at s = {s}, {fine} at s = {}", 0.5 * s);
         assert!(
-            coarse > 0.7 && coarse < fine && fine < 1.0,
+            (coarse - 1.0).abs() < 0.03 && (fine - 1.0).abs() < 0.02,
             "{coarse} {fine}"
         );
+    }
+
+    #[test]
+    fn each_column_holds_its_depth_exactly() {
+        // A flat floor at 0 under water 7.3 m deep: with s = 2 each column is
+        // n = round(7.3 / 2) = 4 particles 1.825 m apart, the lowest 1 m up.
+        let dem = synthetic::from_fn(40, 40, 1.0, |_, _| 0.0);
+        let level = 7.3;
+        let b = dem.bounds();
+        let sea = sea_region(&dem, level, Some((b.xmin + 20.0, b.ymin + 20.0))).unwrap();
+        let s = 2.0;
+        let lattice = FillLattice {
+            columns: ColumnLattice::over(&dem, s, 0),
+        };
+        let fill = fill_particles(&dem, &sea, &lattice, |_, _| Some(level));
+        let columns = lattice.columns.len();
+        assert_eq!(fill.len(), 4 * columns);
+        let mut heights: Vec<f64> = fill.pos.iter().map(|p| p.z).collect();
+        heights.sort_by(f64::total_cmp);
+        heights.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let expected = [1.0, 2.825, 4.65, 6.475];
+        assert_eq!(heights.len(), 4, "{heights:?}");
+        for (z, e) in heights.iter().zip(expected) {
+            assert!((z - e).abs() < 1e-9, "{heights:?}");
+        }
+        let held = fill.particle_volume_m3();
+        let exact = columns as f64 * s * s * level;
+        assert!((held / exact - 1.0).abs() < 1e-12, "{held} vs {exact}");
     }
 
     #[test]
@@ -536,7 +583,6 @@ mod tests {
         let s = 1.0;
         let lattice = FillLattice {
             columns: ColumnLattice::over(&v, s, 0),
-            z_ref: level,
         };
         let fill = fill_particles(&v, &sea, &lattice, |_, _| Some(level));
         assert!(fill.len() > 50);

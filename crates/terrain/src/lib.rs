@@ -18,7 +18,7 @@
 //! let (terrain, columns) = boundary_particles(&dem, &opts).unwrap();
 //! let dam = Polyline::new(valley.dam_line()).unwrap();
 //! let reservoir = reservoir_region(&dem, 50.0, (150.0, 0.0), &dam).unwrap();
-//! let lattice = FillLattice { columns, z_ref: 50.0 };
+//! let lattice = FillLattice { columns };
 //! let water = fill_particles(&dem, &reservoir, &lattice, |_, _| Some(50.0));
 //! assert!(terrain.len() > 1000 && water.len() > 100);
 //! assert!(reservoir.volume_m3 > water.particle_volume_m3());
