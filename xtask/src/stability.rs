@@ -90,7 +90,10 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
          Long run: with the shipped scheme (delta preset) the start lattice does not come to rest. A particle-scale \
          horizontal zig-zag mode in the middle of the column grows (kinetic energy 2.3e-5 J at 1 s, 3.6e-4 J at 8 s); \
          the same run with density diffusion off decays to 1e-7 J, and halving dt does not change it, so the term \
-         drives it. Not fixed yet.\n\n",
+         drives it. Switching the term off only in the two fluid layers along the walls (fluid kernel sum < 0.9) \
+         settles it too (2.3e-5 J at 5.5 s), so the driver is the diffusion where the dynamic boundary cuts the \
+         fluid's support; that variant, Fourtakas with the wall particles included, and Antuono's renormalised \
+         gradient are compared in the README (stability section). Not fixed yet: the wall model is the place.\n\n",
     );
     Ok(all)
 }
