@@ -28,6 +28,7 @@
 
 use crate::Ctx;
 use crate::runner::{Outcome, check, mark, root, run};
+use dambreak_diagnostics::observations::Table;
 use dambreak_io::reference::interpolate;
 use std::path::Path;
 
@@ -186,41 +187,12 @@ type Curve = Vec<(f64, f64)>;
 /// `front.csv`'s count front and leading-volume front, each against time
 /// (the latter from its first defined sample).
 fn read_fronts(path: &Path) -> Result<(Curve, Curve), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or(format!("{}: no column {name}", path.display()))
-    };
-    let (t, raw, lead) = (
-        col("time_s")?,
-        col("front_along_path_m")?,
-        col("leading_volume_along_path_m")?,
-    );
-    let (mut count, mut leading) = (Vec::new(), Vec::new());
-    for (n, line) in lines.enumerate() {
-        let cells: Vec<&str> = line.split(',').collect();
-        let num = |k: usize| -> Result<Option<f64>, String> {
-            match cells.get(k).map(|c| c.trim()) {
-                None | Some("") => Ok(None),
-                Some(c) => c
-                    .parse()
-                    .map(Some)
-                    .map_err(|_| format!("{}:{}: `{c}` is not a number", path.display(), n + 2)),
-            }
-        };
-        let Some(time) = num(t)? else { continue };
-        if let Some(x) = num(raw)? {
-            count.push((time, x));
-        }
-        if let Some(x) = num(lead)? {
-            leading.push((time, x));
-        }
-    }
-    Ok((count, leading))
+    let table = Table::read(path).map_err(|e| e.to_string())?;
+    let curve = |y: &str| table.curve("time_s", y).map_err(|e| e.to_string());
+    Ok((
+        curve("front_along_path_m")?,
+        curve("leading_volume_along_path_m")?,
+    ))
 }
 
 fn run_one(

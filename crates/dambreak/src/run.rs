@@ -367,7 +367,6 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let mut last_draw = Instant::now();
     let mut stopped_by = "end_time";
     let mut diagnostics_time = std::time::Duration::ZERO;
-    let mut volume = Vec::new();
     loop {
         let t = sim.time();
         if let Some(fr) = front.as_mut() {
@@ -380,17 +379,14 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         }
         if let Some(d) = flood.as_mut() {
             let o = Instant::now();
-            // The water a particle stands for is its mass at rest density.
-            let inv_rho0 = 1.0 / sim.params().eos.rho0;
-            let f = sim.fluid();
-            volume.clear();
-            volume.extend(f.mass.iter().map(|m| m * inv_rho0));
+            let (f, rho0) = (sim.fluid(), sim.params().eos.rho0);
             d.sample(&FluidSample {
                 time: t,
                 pos: &f.pos,
                 vel: &f.vel,
-                volume: &volume,
-                removed_m3: (sim.mass_outflow() + sim.mass_sink()) * inv_rho0,
+                mass: &f.mass,
+                rho0,
+                removed_m3: (sim.mass_outflow() + sim.mass_sink()) / rho0,
                 offset,
             });
             diagnostics_time += o.elapsed();

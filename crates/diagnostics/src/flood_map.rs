@@ -79,8 +79,8 @@ impl FloodMaps {
         self.touched.clear();
         let id = self.sample_id;
         let (time, offset) = (fluid.time, &fluid.offset);
-        let per_area = 1.0 / grid.dem().cell_area();
-        for ((p, v), volume) in fluid.pos.iter().zip(fluid.vel).zip(fluid.volume) {
+        let per_area = 1.0 / (fluid.rho0 * grid.dem().cell_area());
+        for ((p, v), mass) in fluid.pos.iter().zip(fluid.vel).zip(fluid.mass) {
             self.covered.clear();
             let mut total = 0.0;
             grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
@@ -96,7 +96,7 @@ impl FloodMaps {
             let speed = v.norm();
             for &(k, w) in &self.covered {
                 let k = k as usize;
-                let d = volume * per_area * w / total;
+                let d = mass * per_area * w / total;
                 if self.stamp[k] != id {
                     self.stamp[k] = id;
                     self.depth[k] = 0.0;
@@ -230,7 +230,7 @@ mod tests {
         let mut maps = FloodMaps::new(&grid, 1, 0.5);
         let (pos, vel) = sheet(&dem, 0..20, 3, Vector3::new(3.0, 4.0, 0.0));
         let ones = vec![1.0; pos.len()];
-        maps.sample(&grid, &FluidSample::new(1.0, &pos, &vel, &ones));
+        maps.sample(&grid, &FluidSample::new(1.0, &pos, &vel, &ones, 1.0));
         // Inside the sheet: three layers of 1 m^3 per m^2 are 3 m of water.
         let (x, y) = dem.centre(10, 10);
         let k = grid.index_of(x, y).unwrap();
@@ -245,7 +245,7 @@ mod tests {
         assert!((total - pos.len() as f64).abs() < 1e-6, "{total}");
         // Then one layer: the current depth drops, the maximum stays.
         let (one, v1) = sheet(&dem, 0..20, 1, Vector3::zeros());
-        maps.sample(&grid, &FluidSample::new(2.0, &one, &v1, &ones));
+        maps.sample(&grid, &FluidSample::new(2.0, &one, &v1, &ones, 1.0));
         assert!((maps.water_at(&grid, k).unwrap().depth - 1.0).abs() < 1e-9);
         assert!((maps.max_depth_at(k).unwrap() - 3.0).abs() < 1e-6);
         assert!((maps.max_speed()[k] - 5.0).abs() < 1e-6);
@@ -256,7 +256,7 @@ mod tests {
             .unwrap();
         assert!(maps.max_depth()[far].is_nan());
         // Then nothing: the cell is dry now.
-        maps.sample(&grid, &FluidSample::new(3.0, &[], &[], &[]));
+        maps.sample(&grid, &FluidSample::new(3.0, &[], &[], &[], 1.0));
         assert!(maps.water_at(&grid, k).is_none());
         let e = maps.extent(&grid);
         // (At the raster's border a particle's water stays on the raster, so
@@ -278,18 +278,18 @@ mod tests {
         // than 1 m deep (0.69 m at its own cell).
         maps.sample(
             &grid,
-            &FluidSample::new(1.0, &[Vector3::new(x, y, 0.5)], &v[..1], &ones[..1]),
+            &FluidSample::new(1.0, &[Vector3::new(x, y, 0.5)], &v[..1], &ones[..1], 1.0),
         );
         let d = maps.water_at(&grid, k).unwrap().depth;
         assert!(d > 0.5 && d < 0.8, "{d}");
         assert!(maps.arrival_time()[k].is_nan(), "below the 0.8 m threshold");
         let column: Vec<_> = (0..4).map(|i| Vector3::new(x, y, 0.5 + i as f64)).collect();
-        maps.sample(&grid, &FluidSample::new(2.0, &column, &v, &ones));
+        maps.sample(&grid, &FluidSample::new(2.0, &column, &v, &ones, 1.0));
         assert_eq!(maps.arrival_time()[k], 2.0);
-        // A particle standing for half the water gives half the depth.
+        // A particle standing for half the water (500 kg at rho0 = 1000) gives half the depth.
         maps.sample(
             &grid,
-            &FluidSample::new(3.0, &[Vector3::new(x, y, 0.5)], &v[..1], &[0.5]),
+            &FluidSample::new(3.0, &[Vector3::new(x, y, 0.5)], &v[..1], &[500.0], 1000.0),
         );
         assert!((maps.water_at(&grid, k).unwrap().depth - 0.5 * d).abs() < 1e-12);
     }

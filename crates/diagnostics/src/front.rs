@@ -155,7 +155,12 @@ impl FrontAlongPath {
             return None;
         }
         self.next += self.interval * ((time - self.next) / self.interval + 1.0).floor().max(1.0);
-        let bins = self.bins(grid, fluid.pos, fluid.volume, &fluid.offset);
+        let bins = self.bins(
+            grid,
+            fluid.pos,
+            Some((fluid.mass, fluid.rho0)),
+            &fluid.offset,
+        );
         let along = self.threshold_front(&bins)?;
         let leading = self.leading_front(&bins, fluid.removed_m3);
         let v = self.vertex_at(along);
@@ -183,8 +188,7 @@ impl FrontAlongPath {
         pos: &[Vector3<f64>],
         offset: &Vector3<f64>,
     ) -> Option<f64> {
-        let ones = vec![1.0; pos.len()];
-        self.threshold_front(&self.bins(grid, pos, &ones, offset))
+        self.threshold_front(&self.bins(grid, pos, None, offset))
     }
 
     /// The furthest particle of the furthest bin holding `min_particles`.
@@ -215,13 +219,14 @@ impl FrontAlongPath {
         None
     }
 
-    /// Counts, furthest distances and volumes per bin; positions in the
-    /// solver frame plus `offset` = map coordinates.
+    /// Counts, furthest distances and (given the masses and rho0) water
+    /// volumes per bin; positions in the solver frame plus `offset` = map
+    /// coordinates.
     fn bins(
         &self,
         grid: &MapGrid,
         pos: &[Vector3<f64>],
-        volume: &[f64],
+        mass: Option<(&[f64], f64)>,
         offset: &Vector3<f64>,
     ) -> Bins {
         let n = self.along.len();
@@ -230,7 +235,7 @@ impl FrontAlongPath {
             furthest: vec![f64::NEG_INFINITY; n],
             volume: vec![0.0; n],
         };
-        for (p, vol) in pos.iter().zip(volume) {
+        for (n, p) in pos.iter().enumerate() {
             let (x, y) = (p.x + offset.x, p.y + offset.y);
             if self.dam.as_ref().is_some_and(|d| d.is_upstream(x, y)) {
                 continue;
@@ -245,7 +250,9 @@ impl FrontAlongPath {
             let i = v as usize;
             bins.count[i] += 1;
             bins.furthest[i] = bins.furthest[i].max(self.along[i]);
-            bins.volume[i] += vol;
+            if let Some((m, rho0)) = mass {
+                bins.volume[i] += m[n] / rho0;
+            }
         }
         bins
     }
@@ -468,7 +475,7 @@ mod tests {
             vel: &'a [Vector3<f64>],
             ones: &'a [f64],
         ) -> FluidSample<'a> {
-            FluidSample::new(t, pos, &vel[..pos.len()], &ones[..pos.len()])
+            FluidSample::new(t, pos, &vel[..pos.len()], &ones[..pos.len()], 1.0)
         }
         let s = front.sample(&grid, &at(0.0, &pos, &vel, &ones)).unwrap();
         assert!((s.along_path_m - 120.0).abs() <= 2.0, "{s:?}");
@@ -513,7 +520,7 @@ mod tests {
             }
         }
         let vel = vec![Vector3::zeros(); pos.len()];
-        let mut sample = FluidSample::new(0.0, &pos, &vel, &volume);
+        let mut sample = FluidSample::new(0.0, &pos, &vel, &volume, 1.0);
         let mut front = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_leading_volume(1.0);
         let s = front.sample(&grid, &sample).unwrap();
         assert!((s.along_path_m - 60.0).abs() <= 1.0, "{s:?}");

@@ -211,7 +211,7 @@ mod tests {
             }
             let v = vec![Vector3::new(1.0, 0.0, 0.0); pos.len()];
             let ones = vec![1.0; pos.len()];
-            maps.sample(&grid, &crate::FluidSample::new(t, &pos, &v, &ones));
+            maps.sample(&grid, &crate::FluidSample::new(t, &pos, &v, &ones, 1.0));
             g.sample(&grid, &maps, t);
         }
         let s = &g.summaries()[0];

@@ -14,14 +14,14 @@
 //!   for laboratory cases such as SPHERIC test 2; tank or terrain alike.
 //!
 //! It knows nothing of the solver: a sample ([`FluidSample`]) is the fluid's
-//! positions, velocities and the water volume each particle stands for
-//! (solver frame plus an offset to map coordinates).
+//! positions, velocities and masses (each stands for mass / rho0 of water),
+//! in the solver frame plus an offset to map coordinates.
 //!
 //! ```no_run
 //! # use dambreak_diagnostics::{Diagnostics, DiagnosticsConfig, FluidSample};
-//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f64>], volume: &[f64]) {
+//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f64>], mass: &[f64]) {
 //! let mut d = Diagnostics::new(dem, DiagnosticsConfig::new(20.0));
-//! d.sample(&FluidSample::new(0.0, pos, vel, volume));
+//! d.sample(&FluidSample::new(0.0, pos, vel, mass, 1000.0));
 //! let summary = d.finish(std::path::Path::new("out")).unwrap();
 //! # }
 //! ```
@@ -67,8 +67,10 @@ pub struct FluidSample<'a> {
     /// Positions in the solver frame [m].
     pub pos: &'a [Vector3<f64>],
     pub vel: &'a [Vector3<f64>],
-    /// The water each particle stands for, its mass over rho0 [m^3].
-    pub volume: &'a [f64],
+    /// Particle masses [kg]: a particle stands for mass / rho0 of water.
+    pub mass: &'a [f64],
+    /// Rest density [kg/m^3].
+    pub rho0: f64,
     /// Water that has left the scene so far (sinks, open edges) [m^3]: the
     /// leading-volume front counts it as beyond the end of its path.
     pub removed_m3: f64,
@@ -82,13 +84,15 @@ impl<'a> FluidSample<'a> {
         time: f64,
         pos: &'a [Vector3<f64>],
         vel: &'a [Vector3<f64>],
-        volume: &'a [f64],
+        mass: &'a [f64],
+        rho0: f64,
     ) -> Self {
         Self {
             time,
             pos,
             vel,
-            volume,
+            mass,
+            rho0,
             removed_m3: 0.0,
             offset: Vector3::zeros(),
         }

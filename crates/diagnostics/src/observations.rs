@@ -1,5 +1,6 @@
 //! Reading observation tables: CSV with `#` comment lines and a header row,
-//! columns found by name. The Malpasset bundle's three tables become three
+//! columns found by name ([`Table`], also how the validation reads
+//! `front.csv`). The Malpasset bundle's three tables become three
 //! [`ObservationSet`]s.
 
 use crate::comparison::{ObservationSet, ObservedArrival, ObservedDelay, ObservedLevel};
@@ -22,14 +23,14 @@ pub enum ObservationError {
 }
 
 /// A CSV table: header names and rows of fields, with their line numbers.
-struct Table {
+pub struct Table {
     path: PathBuf,
     header: Vec<String>,
     rows: Vec<(usize, Vec<String>)>,
 }
 
 impl Table {
-    fn read(path: &Path) -> Result<Self, ObservationError> {
+    pub fn read(path: &Path) -> Result<Self, ObservationError> {
         let text = std::fs::read_to_string(path).map_err(|source| ObservationError::Io {
             path: path.into(),
             source,
@@ -58,6 +59,21 @@ impl Table {
             header,
             rows,
         })
+    }
+
+    /// The (x, y) pairs of two numeric columns by name, leaving out the rows
+    /// where either field is empty.
+    pub fn curve(&self, x: &str, y: &str) -> Result<Vec<(f64, f64)>, ObservationError> {
+        let (cx, cy) = (self.column(x)?, self.column(y)?);
+        let mut out = Vec::new();
+        for row in &self.rows {
+            let blank = |c: usize| row.1.get(c).is_none_or(|f| f.is_empty());
+            if blank(cx) || blank(cy) {
+                continue;
+            }
+            out.push((self.number(row, cx)?, self.number(row, cy)?));
+        }
+        Ok(out)
     }
 
     fn column(&self, name: &str) -> Result<usize, ObservationError> {
