@@ -77,6 +77,17 @@ fn unknown_fields_are_refused() {
         err.contains("end_tme") && err.contains("case.ron:10:35:") && err.contains("end_time_s"),
         "{err}"
     );
+    let case = write_case(dir.path(), SMALL);
+    let (code, err) = run_into(
+        &case,
+        &dir.path().join("o"),
+        &["--set", "scheme.boundary=adami"],
+    );
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("adami") && err.contains("dynamic") && err.contains("extrapolated"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -128,6 +139,25 @@ fn runs_are_bit_identical_and_refuse_to_mix_outputs() {
         let fb = std::fs::read(b.join("frames").join(f)).unwrap();
         assert!(fa == fb, "{f} differs between 1 and 2 threads");
     }
+    // The same with the walls' pressure extrapolated from the fluid.
+    let (c, d) = (dir.path().join("c"), dir.path().join("d"));
+    let extrapolated = ["--set", "scheme.boundary=extrapolated", "--until", "0.2"];
+    let sc = common::run_case(
+        &case,
+        &c,
+        &[&extrapolated[..], &["--threads", "1"]].concat(),
+    );
+    common::run_case(
+        &case,
+        &d,
+        &[&extrapolated[..], &["--threads", "2"]].concat(),
+    );
+    assert_eq!(sc["status"], "ok");
+    let f = "frames/frame_00002.csv";
+    assert!(
+        std::fs::read(c.join(f)).unwrap() == std::fs::read(d.join(f)).unwrap(),
+        "extrapolated walls: {f} differs between 1 and 2 threads"
+    );
     let index = std::fs::read_to_string(a.join("frames/index.csv")).unwrap();
     assert_eq!(index.lines().next(), Some("frame,time_s,file"));
     assert_eq!(
@@ -163,9 +193,12 @@ fn overrides_reach_the_run() {
             "scheme.kernel=WendlandC2",
             "--set",
             "preset=seed",
+            "--set",
+            "scheme.boundary=extrapolated",
         ],
     );
     assert_eq!(s["scheme"]["kernel"], "WendlandC2");
+    assert_eq!(s["scheme"]["boundary"], "extrapolated");
     assert!(s["scheme"]["density_diffusion"].is_null());
     assert!(out.join("frames/frame_00000.csv").exists());
     assert!(!out.join("frames/frame_00000.vtu").exists());

@@ -1,12 +1,15 @@
-//! `cargo xtask validate [--quick] [--only NAME] [--out DIR]`: runs the
-//! validation cases with the release binary, compares each with its
+//! `cargo xtask validate [--quick] [--only NAME] [--out DIR] [--set KEY=VALUE]...`:
+//! runs the validation cases with the release binary, compares each with its
 //! reference and writes `DIR/report.md` (default `target/validation/`).
 //! Exits non-zero when a case misses its tolerance. Each tolerance is a
-//! constant next to its case, with the reason for its value.
+//! constant next to its case, with the reason for its value. `--set` passes a
+//! case override to every run (to try a scheme option everywhere); the report
+//! names them.
 //!
 //! Cases: `dambreak-box` (laboratory fronts), `ritter` (analytic dry-bed dam
-//! break), `stability` (stress tests). The validation issue grows the rest
-//! (SPHERIC test 2, sweeps of run time against error, Malpasset).
+//! break), `spheric` (SPHERIC test 2), `stability` (stress tests), `sweep`
+//! (run time against error), `terrain-resolution` (the seed's two
+//! resolutions) and `malpasset` (the 1959 field data).
 
 mod box_front;
 mod malpasset;
@@ -25,6 +28,7 @@ struct Args {
     quick: bool,
     only: Option<String>,
     out: PathBuf,
+    set: Vec<String>,
 }
 
 /// What a case needs to run: the release binary, where to write, quick or
@@ -93,7 +97,7 @@ fn parse_args() -> Result<Args, String> {
         Some("validate") => {}
         other => {
             return Err(format!(
-                "unknown task {other:?}; usage: cargo xtask validate [--quick] [--only NAME] [--out DIR]"
+                "unknown task {other:?}; usage: cargo xtask validate [--quick] [--only NAME] [--out DIR] [--set KEY=VALUE]..."
             ));
         }
     }
@@ -101,6 +105,7 @@ fn parse_args() -> Result<Args, String> {
         quick: false,
         only: None,
         out: runner::root().join("target/validation"),
+        set: Vec::new(),
     };
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -113,6 +118,13 @@ fn parse_args() -> Result<Args, String> {
                 args.only = Some(name);
             }
             "--out" => args.out = PathBuf::from(it.next().ok_or("--out needs a directory")?),
+            "--set" => {
+                let kv = it.next().ok_or("--set needs KEY=VALUE")?;
+                if !kv.contains('=') {
+                    return Err(format!("--set {kv}: expected KEY=VALUE"));
+                }
+                args.set.push(kv);
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -148,6 +160,13 @@ fn main() -> ExitCode {
         "# dambreak validation report ({})\n\n",
         if args.quick { "quick" } else { "full" }
     );
+    if !args.set.is_empty() {
+        report.push_str(&format!(
+            "Every run with `--set {}` (not the shipped cases).\n\n",
+            args.set.join(" --set ")
+        ));
+    }
+    runner::set_overrides(args.set.clone());
     let ctx = Ctx {
         bin: &bin,
         out: &args.out,

@@ -2,6 +2,24 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
+
+/// `--set KEY=VALUE` settings given to `cargo xtask validate`, passed to every
+/// run before the case's own (so a case's sweep variants still win): for
+/// trying a scheme option on every case, e.g. `--set scheme.boundary=extrapolated`.
+static OVERRIDES: OnceLock<Vec<String>> = OnceLock::new();
+
+/// Sets the overrides for the rest of the process (once).
+pub fn set_overrides(settings: Vec<String>) {
+    OVERRIDES
+        .set(settings)
+        .expect("validation overrides are set once, at start-up");
+}
+
+/// The overrides every run gets (empty unless `--set` was given).
+pub fn overrides() -> &'static [String] {
+    OVERRIDES.get().map_or(&[], Vec::as_slice)
+}
 
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -53,6 +71,7 @@ pub fn run(bin: &Path, case: &Path, out: &Path, args: &[&str]) -> Result<Outcome
         .arg("--out")
         .arg(out)
         .args(["--overwrite", "--quiet"])
+        .args(overrides().iter().flat_map(|o| ["--set", o.as_str()]))
         .args(args)
         .current_dir(root())
         .output()

@@ -88,6 +88,7 @@ pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
         eta2_over_h2: case.scheme.eta2_over_h2,
         gravity: v(case.gravity_m_s2),
         density_diffusion: case.density_diffusion(),
+        boundary: case.scheme.boundary,
         time_step: case.time_step,
         density_band: case.scheme.density_band,
     }

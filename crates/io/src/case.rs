@@ -180,6 +180,9 @@ pub struct Scheme {
     pub eta2_over_h2: f64,
     /// Fluid density band [lo, hi] * rho0 outside which the run stops. Default (0.8, 1.25).
     pub density_band: (f64, f64),
+    /// Wall model: `dynamic` (DBC, the default: wall density by continuity) or
+    /// `extrapolated` (wall pressure extrapolated from the fluid, Adami et al. 2012).
+    pub boundary: dambreak_sph::BoundaryModel,
 }
 
 impl Default for Scheme {
@@ -192,6 +195,7 @@ impl Default for Scheme {
             xi: dambreak_sph::CLEARY_XI_3D,
             eta2_over_h2: 0.01,
             density_band: (0.8, 1.25),
+            boundary: dambreak_sph::BoundaryModel::Dynamic,
         }
     }
 }

@@ -40,25 +40,11 @@ pub fn fluid_density_rate<K: SmoothingKernel>(
 /// that order) from the fluid around it; the others have no fluid neighbour
 /// and a rate of zero.
 pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<f64> {
-    let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
-    let s2 = sets.support2();
-    let active = (&grid.active_boundary, &grid.active_boundary_cell);
-    (0..active.0.len())
-        .into_par_iter()
-        .map(|n| {
-            let (i, cell) = (active.0[n] as usize, active.1[n] as usize);
-            let mut sum = 0.0;
-            for_each_neighbour(
-                &grid.boundary_fluid[cell],
-                &b.pos[i],
-                f.pos,
-                s2,
-                |j, rij, r2| {
-                    // v_ij = 0 - v_j
-                    sum -= f.mass[j] * f.vel[j].dot(&rij) * k.grad_factor(r2.sqrt());
-                },
-            );
-            sum
-        })
-        .collect()
+    let (f, k) = (&sets.fluid, &sets.kernel);
+    sets.fold_active_boundary(
+        0.0,
+        // v_ij = 0 - v_j
+        |sum, j, rij, r2| *sum -= f.mass[j] * f.vel[j].dot(rij) * k.grad_factor(r2.sqrt()),
+        |sum| sum,
+    )
 }

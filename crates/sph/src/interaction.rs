@@ -2,8 +2,9 @@
 //! (continuity, momentum) share during one rate evaluation.
 
 use crate::kernel::SmoothingKernel;
-use crate::neighbour_grid::NeighbourGrid;
+use crate::neighbour_grid::{NeighbourGrid, for_each_neighbour};
 use crate::particles::Vec3;
+use rayon::prelude::*;
 
 /// One particle set as the pair loops see it (velocities and densities are the
 /// predicted ones the rates are evaluated at).
@@ -29,5 +30,36 @@ impl<K: SmoothingKernel> PairSets<'_, K> {
     pub fn support2(&self) -> f64 {
         let s = self.kernel.support();
         s * s
+    }
+}
+
+impl<K: SmoothingKernel> PairSets<'_, K> {
+    /// One value per active boundary particle (`grid.active_boundary`, in
+    /// that order): `pair(acc, j, r_ij, r_ij^2)` folded over its fluid
+    /// neighbours j within the support, starting from `init`, then `finish`.
+    pub fn fold_active_boundary<A: Copy + Send + Sync, T: Send>(
+        &self,
+        init: A,
+        pair: impl Fn(&mut A, usize, &Vec3, f64) + Sync,
+        finish: impl Fn(A) -> T + Sync,
+    ) -> Vec<T> {
+        let grid = self.grid;
+        let s2 = self.support2();
+        let active = (&grid.active_boundary, &grid.active_boundary_cell);
+        (0..active.0.len())
+            .into_par_iter()
+            .map(|n| {
+                let (i, cell) = (active.0[n] as usize, active.1[n] as usize);
+                let mut acc = init;
+                for_each_neighbour(
+                    &grid.boundary_fluid[cell],
+                    &self.boundary.pos[i],
+                    self.fluid.pos,
+                    s2,
+                    |j, rij, r2| pair(&mut acc, j, &rij, r2),
+                );
+                finish(acc)
+            })
+            .collect()
     }
 }

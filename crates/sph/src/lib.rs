@@ -3,7 +3,8 @@
 //! Weakly-compressible SPH as in Prakash, Debroux & Cleary (the seed paper,
 //! eqs. 1-6): a C2 spline kernel, the continuity form of density (eq. 3),
 //! momentum with Cleary's viscosity (eq. 4) and the Tait equation of state
-//! with c_s = 10 V (eqs. 5-6), over fixed dynamic boundary particles.
+//! with c_s = 10 V (eqs. 5-6), over fixed boundary particles (dynamic, or
+//! with the pressure extrapolated from the fluid: [`BoundaryModel`]).
 //!
 //! It knows nothing of DEMs or files: give it fluid and boundary particles,
 //! a [`SchemeParams`] and a [`Domain`], then call [`Simulation::step`].
@@ -15,7 +16,7 @@
 //! let params = SchemeParams {
 //!     kernel: KernelKind::CubicSpline, h: 1.3 * dx, eos, viscosity: 1e-3, artificial_viscosity: 0.0,
 //!     xi: CLEARY_XI_3D, eta2_over_h2: 0.01, gravity: Vec3::new(0.0, 0.0, -9.81),
-//!     density_diffusion: Some(0.1), time_step: TimeStepFactors::default(), density_band: (0.8, 1.25),
+//!     density_diffusion: Some(0.1), boundary: BoundaryModel::Dynamic, time_step: TimeStepFactors::default(), density_band: (0.8, 1.25),
 //! };
 //! let (lo, hi) = (Vec3::zeros(), Vec3::new(0.5, 0.3, 0.5));
 //! let mut fluid = FluidParticles::default();
@@ -32,6 +33,7 @@
 //! assert!((sim.mass_now() + sim.mass_outflow() - sim.mass_initial()).abs() < 1e-9);
 //! ```
 
+pub mod boundary_model;
 pub mod continuity;
 pub mod density_diffusion;
 pub mod domain;
@@ -48,6 +50,7 @@ pub mod setup;
 pub mod simulation;
 pub mod time_step;
 
+pub use boundary_model::BoundaryModel;
 pub use domain::{Domain, Sink, Solid, TankWalls};
 pub use equation_of_state::Tait;
 pub use error::SphError;

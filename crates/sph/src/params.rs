@@ -1,5 +1,6 @@
 //! Scheme parameters: everything the solver needs besides the particles.
 
+use crate::boundary_model::BoundaryModel;
 use crate::equation_of_state::Tait;
 use crate::kernel::KernelKind;
 use crate::particles::Vec3;
@@ -49,12 +50,35 @@ pub struct SchemeParams {
     pub gravity: Vec3,
     /// delta of the density diffusion term, or None (the seed preset).
     pub density_diffusion: Option<f64>,
+    /// How wall particles get their pressure (dynamic: the seed's, by continuity).
+    pub boundary: BoundaryModel,
     pub time_step: TimeStepFactors,
     /// Fluid densities outside [lo, hi] * rho0 stop the run as unstable.
     pub density_band: (f64, f64),
 }
 
 impl SchemeParams {
+    /// The unit tests' scheme at spacing `dx`: the seed's (cubic spline,
+    /// h = 1.3 dx, no diffusion, no artificial viscosity), c_s = 20 m/s,
+    /// dynamic walls.
+    #[cfg(test)]
+    pub(crate) fn for_tests(dx: f64) -> Self {
+        Self {
+            kernel: KernelKind::CubicSpline,
+            h: 1.3 * dx,
+            eos: Tait::new(1000.0, 20.0, 7),
+            viscosity: 1e-3,
+            artificial_viscosity: 0.0,
+            xi: crate::CLEARY_XI_3D,
+            eta2_over_h2: 0.01,
+            gravity: Vec3::new(0.0, 0.0, -9.81),
+            density_diffusion: None,
+            boundary: BoundaryModel::Dynamic,
+            time_step: TimeStepFactors::default(),
+            density_band: (0.8, 1.25),
+        }
+    }
+
     /// The viscosity used in eq. (4): mu + mu_alpha [Pa s]. With one fluid, eq. (4)'s
     /// term xi 2 mu_alpha (v.r)/(rho_a rho_b (r^2 + eta^2)) equals Monaghan's (1992)
     /// alpha h c_s (v.r)/(rho_ab (r^2 + eta^2)) with rho_ab = rho_a rho_b / rho0.

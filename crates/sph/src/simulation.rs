@@ -8,12 +8,14 @@
 //! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `density_rate`: continuity (eq. 3) + optional density diffusion, at the
-//!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5);
+//!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5)
+//!    (extrapolated walls first take theirs from that fluid state);
 //! 6. `forces`: momentum (eq. 4) at the same predicted state;
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
 //!    back to the start of the step and the failing state is kept for output.
 
+use crate::boundary_model::{BoundaryModel, extrapolated_boundary_density};
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
@@ -22,7 +24,7 @@ use crate::error::SphError;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{self, ForcePower, MomentumTerms};
-use crate::neighbour_grid::{CellLattice, NeighbourGrid, for_each_neighbour};
+use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3};
 use crate::reduce::{max_by, sum_by};
@@ -69,9 +71,15 @@ struct EnergyLedger {
     diffusion: f64,
     /// Kinetic + potential + elastic energy of the fluid removed (outflow, sink).
     removed: f64,
-    /// The viscous and diffusion powers [W] at the last rate evaluation.
+    /// integral of sum_b m_b P_b/rho_b^2 (continuity rate of b) dt: the energy the
+    /// walls took from the fluid. With dynamic walls it is their elastic energy
+    /// (a state, so this stays unused); extrapolated walls hold none, and what
+    /// they took is what that model does not conserve.
+    wall_intake: f64,
+    /// The viscous, diffusion and wall powers [W] at the last rate evaluation.
     viscous_power: f64,
     diffusion_power: f64,
+    wall_power: f64,
 }
 
 /// The energy of the fluid and the walls at one instant [J]; `total` is
@@ -85,7 +93,9 @@ pub struct EnergyBudget {
     pub potential: f64,
     /// sum m e(rho) of the fluid, e(rho) = integral from rho0 to rho of P / rho^2 (Tait, closed form).
     pub elastic_fluid: f64,
-    /// The same for the boundary particles (their density is a state of its own).
+    /// The same for the boundary particles (their density is a state of its
+    /// own) with dynamic walls; with extrapolated walls, the energy the walls
+    /// took from the fluid since the start (see `EnergyLedger::wall_intake`).
     pub elastic_boundary: f64,
     /// Dissipated by the viscous term since the start (physical + artificial).
     pub dissipated: f64,
@@ -161,6 +171,45 @@ impl Rates {
     }
 }
 
+/// The state the rates are evaluated at (see `Simulation::predict`), and
+/// P / rho^2 there.
+#[derive(Clone, Debug, Default)]
+struct Predicted {
+    vel: Vec<Vec3>,
+    rho: Vec<f64>,
+    p_over_rho2: Vec<f64>,
+    rho_boundary: Vec<f64>,
+    p_over_rho2_boundary: Vec<f64>,
+}
+
+/// The fluid and boundary as the pair loops see them at the predicted state.
+fn pair_sets<'a, K: SmoothingKernel>(
+    kernel: K,
+    grid: &'a NeighbourGrid,
+    fluid: &'a FluidParticles,
+    boundary: &'a BoundaryParticles,
+    pred: &'a Predicted,
+) -> PairSets<'a, K> {
+    PairSets {
+        kernel,
+        grid,
+        fluid: SetView {
+            pos: &fluid.pos,
+            vel: &pred.vel,
+            rho: &pred.rho,
+            mass: &fluid.mass,
+            p_over_rho2: &pred.p_over_rho2,
+        },
+        boundary: SetView {
+            pos: &boundary.pos,
+            vel: &[],
+            rho: &pred.rho_boundary,
+            mass: &boundary.mass,
+            p_over_rho2: &pred.p_over_rho2_boundary,
+        },
+    }
+}
+
 /// State at the start of a step, restored when the step goes unstable. The
 /// boundary densities a step changes are few (the active boundary), so they
 /// are kept as an undo log in the simulation rather than copied whole.
@@ -189,12 +238,7 @@ pub struct Simulation {
     sink: Option<Arc<dyn Sink>>,
     grid: NeighbourGrid,
     rates: Rates,
-    // Predicted state the rates are evaluated at, and P / rho^2 there.
-    vel_pred: Vec<Vec3>,
-    rho_pred: Vec<f64>,
-    rho_boundary_pred: Vec<f64>,
-    p_over_rho2: Vec<f64>,
-    p_over_rho2_boundary: Vec<f64>,
+    pred: Predicted,
     /// Power of each fluid particle's pressure and viscous forces at the last evaluation.
     force_power: Vec<ForcePower>,
     energy: EnergyLedger,
@@ -256,11 +300,7 @@ impl Simulation {
             solid,
             sink: None,
             grid,
-            vel_pred: Vec::new(),
-            rho_pred: Vec::new(),
-            rho_boundary_pred: Vec::new(),
-            p_over_rho2: Vec::new(),
-            p_over_rho2_boundary: Vec::new(),
+            pred: Predicted::default(),
             force_power: Vec::new(),
             energy: EnergyLedger::default(),
             boundary_undo: Vec::new(),
@@ -277,9 +317,13 @@ impl Simulation {
             failed: None,
         };
         sim.neighbour_grid();
-        sim.initialise_boundary_density();
-        sim.rho_boundary_pred = sim.boundary.rho.clone();
-        sim.p_over_rho2_boundary = vec![0.0; sim.boundary.len()];
+        sim.pred.rho_boundary = sim.boundary.rho.clone();
+        sim.pred.p_over_rho2_boundary = vec![0.0; sim.boundary.len()];
+        sim.predict(0.0);
+        // Walls hold the initial water from the first step: both models start
+        // from the extrapolated hydrostatic pressure (dynamic walls then evolve
+        // it by continuity; extrapolated ones recompute it every evaluation).
+        sim.set_extrapolated_boundary_density();
         sim.predict(0.0);
         sim.evaluate_rates();
         Ok(sim)
@@ -339,7 +383,11 @@ impl Simulation {
         let t = Instant::now();
         self.predict(dt);
         self.times.integrate += t.elapsed();
-        let power_before = (self.energy.viscous_power, self.energy.diffusion_power);
+        if self.params.boundary == BoundaryModel::Extrapolated {
+            self.set_extrapolated_boundary_density();
+        }
+        let e = &self.energy;
+        let power_before = (e.viscous_power, e.diffusion_power, e.wall_power);
         let interactions = self.evaluate_rates();
 
         let t = Instant::now();
@@ -411,6 +459,9 @@ impl Simulation {
             .par_iter_mut()
             .zip(drho)
             .for_each(|(r, d)| *r += d * half);
+        if self.params.boundary != BoundaryModel::Dynamic {
+            return;
+        }
         let rho0 = self.params.eos.rho0;
         // Boundary densities below rho0 would pull fluid onto the wall; clamp
         // them as DualSPHysics does for its dynamic boundaries. Only the rated
@@ -494,36 +545,73 @@ impl Simulation {
     }
 
     /// The state the rates are evaluated at: v + dt/2 a, rho + dt/2 drho/dt
-    /// (v and rho already hold the half-kicked values), and P / rho^2 there.
+    /// (v and rho already hold the half-kicked values), and P / rho^2 there;
+    /// for dynamic walls also theirs (extrapolated walls follow the fluid,
+    /// [`Simulation::set_extrapolated_boundary_density`]).
     fn predict(&mut self, dt: f64) {
         let half = 0.5 * dt;
         let eos = self.params.eos;
-        self.vel_pred = self
+        self.pred.vel = self
             .fluid
             .vel
             .par_iter()
             .zip(&self.rates.acc)
             .map(|(v, a)| v + a * half)
             .collect();
-        self.rho_pred = self
+        self.pred.rho = self
             .fluid
             .rho
             .par_iter()
             .zip(&self.rates.drho)
             .map(|(r, d)| r + d * half)
             .collect();
-        self.p_over_rho2 = self
-            .rho_pred
+        self.pred.p_over_rho2 = self
+            .pred
+            .rho
             .par_iter()
             .map(|&r| eos.pressure(r) / (r * r))
             .collect();
+        if self.params.boundary == BoundaryModel::Extrapolated {
+            // Set from the predicted fluid by the density-rate stage.
+            return;
+        }
         // Only the active boundary is read by the pair loops.
         for &i in &self.grid.active_boundary {
             let i = i as usize;
             let r = (self.boundary.rho[i] + self.rates.drho_boundary[i] * half).max(eos.rho0);
-            self.rho_boundary_pred[i] = r;
-            self.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
+            self.pred.rho_boundary[i] = r;
+            self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
         }
+    }
+
+    /// Sets the active boundary's density (and its predicted density and
+    /// P / rho^2) to the pressure extrapolated from the predicted fluid
+    /// state ([`extrapolated_boundary_density`]); the rest of the boundary,
+    /// out of the fluid's reach, stays as it is.
+    fn set_extrapolated_boundary_density(&mut self) {
+        let (h, eos, g) = (self.params.h, self.params.eos, self.params.gravity);
+        let t = Instant::now();
+        let (grid, f, b, pred) = (&self.grid, &self.fluid, &self.boundary, &self.pred);
+        let rho = match self.params.kernel {
+            KernelKind::CubicSpline => extrapolated_boundary_density(
+                &pair_sets(CubicSpline::new(h), grid, f, b, pred),
+                &eos,
+                g,
+            ),
+            KernelKind::WendlandC2 => extrapolated_boundary_density(
+                &pair_sets(WendlandC2::new(h), grid, f, b, pred),
+                &eos,
+                g,
+            ),
+        };
+        for (&i, r) in self.grid.active_boundary.iter().zip(rho) {
+            let i = i as usize;
+            self.boundary_undo.push((i as u32, self.boundary.rho[i]));
+            self.boundary.rho[i] = r;
+            self.pred.rho_boundary[i] = r;
+            self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
+        }
+        self.times.density_rate += t.elapsed();
     }
 
     /// Density rates and accelerations at the predicted state; returns the
@@ -538,24 +626,7 @@ impl Simulation {
 
     fn evaluate_rates_with<K: SmoothingKernel>(&mut self, kernel: K) -> u64 {
         let p = &self.params;
-        let sets = PairSets {
-            kernel,
-            grid: &self.grid,
-            fluid: SetView {
-                pos: &self.fluid.pos,
-                vel: &self.vel_pred,
-                rho: &self.rho_pred,
-                mass: &self.fluid.mass,
-                p_over_rho2: &self.p_over_rho2,
-            },
-            boundary: SetView {
-                pos: &self.boundary.pos,
-                vel: &[],
-                rho: &self.rho_boundary_pred,
-                mass: &self.boundary.mass,
-                p_over_rho2: &self.p_over_rho2_boundary,
-            },
-        };
+        let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
         let t = Instant::now();
         let diffusion = p
             .density_diffusion
@@ -596,23 +667,25 @@ impl Simulation {
         let (f, fp) = (&self.fluid, &self.force_power);
         let viscous = sum_by(n, |i| fp[i].viscous);
         let fluid = sum_by(n, |i| {
-            fp[i].pressure + f.mass[i] * self.p_over_rho2[i] * self.rates.drho[i]
+            fp[i].pressure + f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho[i]
         });
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
             let i = active[k] as usize;
-            self.boundary.mass[i] * self.p_over_rho2_boundary[i] * boundary_rates[k]
+            self.boundary.mass[i] * self.pred.p_over_rho2_boundary[i] * boundary_rates[k]
         });
         self.energy.viscous_power = viscous;
         self.energy.diffusion_power = fluid + boundary;
+        self.energy.wall_power = boundary;
     }
 
-    /// Adds this step's dissipated and diffused energy (trapezoidal rule over
-    /// the powers at the step's start and end) once the rates at its end are in.
-    fn integrate_energy(&mut self, dt: f64, (viscous, diffusion): (f64, f64)) {
+    /// Adds this step's dissipated, diffused and wall energy (trapezoidal rule
+    /// over the powers at the step's start and end) once the rates at its end are in.
+    fn integrate_energy(&mut self, dt: f64, (viscous, diffusion, wall): (f64, f64, f64)) {
         let e = &mut self.energy;
         e.dissipated -= 0.5 * dt * (viscous + e.viscous_power);
         e.diffusion -= 0.5 * dt * (diffusion + e.diffusion_power);
+        e.wall_intake += 0.5 * dt * (wall + e.wall_power);
     }
 
     /// Kinetic + potential + elastic energy of fluid particle i [J].
@@ -621,45 +694,6 @@ impl Simulation {
         f.mass[i]
             * (0.5 * f.vel[i].norm_squared() - p.gravity.dot(&f.pos[i])
                 + elastic_energy_per_mass(&p.eos, f.rho[i]))
-    }
-
-    /// Boundary pressure = Shepard average over fluid neighbours of
-    /// P_f + rho_f g . (r_i - r_f), then density from eq. (5), at least rho0.
-    fn initialise_boundary_density(&mut self) {
-        let eos = self.params.eos;
-        let g = self.params.gravity;
-        let kernel = CubicSpline::new(self.params.h);
-        let s2 = kernel.support() * kernel.support();
-        let (grid, f, b) = (&self.grid, &self.fluid, &self.boundary);
-        let active = (&grid.active_boundary, &grid.active_boundary_cell);
-        let rho: Vec<f64> = (0..active.0.len())
-            .into_par_iter()
-            .map(|n| {
-                let (i, cell) = (active.0[n] as usize, active.1[n] as usize);
-                let (mut num, mut den) = (0.0, 0.0);
-                for_each_neighbour(
-                    &grid.boundary_fluid[cell],
-                    &b.pos[i],
-                    &f.pos,
-                    s2,
-                    |j, rij, r2| {
-                        let w = kernel.w(r2.sqrt());
-                        num += (eos.pressure(f.rho[j]) + f.rho[j] * g.dot(&rij)) * w;
-                        den += w;
-                    },
-                );
-                if den > 0.0 {
-                    eos.density(num / den).max(eos.rho0)
-                } else {
-                    eos.rho0
-                }
-            })
-            .collect();
-        // Boundary with no fluid in reach is at rest at rho0.
-        self.boundary.rho.fill(eos.rho0);
-        for (&i, r) in self.grid.active_boundary.iter().zip(rho) {
-            self.boundary.rho[i as usize] = r;
-        }
     }
 
     fn check_health(&self) -> Result<(), SphError> {
@@ -813,7 +847,10 @@ impl Simulation {
             kinetic: self.kinetic_energy(),
             potential: self.potential_energy(),
             elastic_fluid: elastic(&f.mass, &f.rho),
-            elastic_boundary: elastic(&b.mass, &b.rho),
+            elastic_boundary: match p.boundary {
+                BoundaryModel::Dynamic => elastic(&b.mass, &b.rho),
+                BoundaryModel::Extrapolated => self.energy.wall_intake,
+            },
             dissipated: self.energy.dissipated,
             dissipated_artificial: self.energy.dissipated * artificial_share,
             density_diffusion: self.energy.diffusion,
@@ -829,7 +866,7 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{KernelKind, Tait, TimeStepFactors, setup};
+    use crate::setup;
 
     struct Below(f64);
     impl Sink for Below {
@@ -839,19 +876,7 @@ mod tests {
     }
 
     fn test_params(dx: f64) -> SchemeParams {
-        SchemeParams {
-            kernel: KernelKind::CubicSpline,
-            h: 1.3 * dx,
-            eos: Tait::new(1000.0, 20.0, 7),
-            viscosity: 1e-3,
-            artificial_viscosity: 0.0,
-            xi: crate::CLEARY_XI_3D,
-            eta2_over_h2: 0.01,
-            gravity: Vec3::new(0.0, 0.0, -9.81),
-            density_diffusion: None,
-            time_step: TimeStepFactors::default(),
-            density_band: (0.8, 1.25),
-        }
+        SchemeParams::for_tests(dx)
     }
 
     /// Boundary out of the fluid's reach takes no part in a step: a run with
@@ -898,35 +923,51 @@ mod tests {
         assert!(far_rho.iter().all(|&r| r == 1000.0));
     }
 
-    /// A block collapsing in a tank (seed scheme, no diffusion): viscosity
-    /// dissipates, the diffusion account stays at rounding, and the budget
-    /// kinetic + potential + elastic + dissipated stays put to the time
-    /// integration's error (the wall clamp's share included).
+    /// A block collapsing in a tank (seed scheme, no diffusion), with either
+    /// wall model: viscosity dissipates, the diffusion account stays at
+    /// rounding, and the budget kinetic + potential + elastic + dissipated
+    /// (+ what extrapolated walls took) stays put to the time integration's
+    /// error (the dynamic wall clamp's share included).
     #[test]
     fn the_energy_budget_closes_for_a_collapsing_block() {
-        let dx = 0.05;
-        let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
-        let mut fluid = FluidParticles::default();
-        let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
-        fluid.push_lattice(&block, dx, |_| 1000.0);
-        let mut boundary = BoundaryParticles::default();
-        boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
-        let domain = Domain {
-            min: Vec3::new(-0.5, -0.5, -0.5),
-            max: Vec3::new(1.0, 0.7, 1.0),
-        };
-        let mut sim = Simulation::new(test_params(dx), fluid, boundary, domain, None).unwrap();
-        let start = sim.energy_budget();
-        while sim.time() < 0.2 {
-            sim.step(0.2).unwrap();
+        for model in [BoundaryModel::Dynamic, BoundaryModel::Extrapolated] {
+            let dx = 0.05;
+            let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
+            let mut fluid = FluidParticles::default();
+            let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
+            fluid.push_lattice(&block, dx, |_| 1000.0);
+            let mut boundary = BoundaryParticles::default();
+            boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
+            let domain = Domain {
+                min: Vec3::new(-0.5, -0.5, -0.5),
+                max: Vec3::new(1.0, 0.7, 1.0),
+            };
+            let params = SchemeParams {
+                boundary: model,
+                ..test_params(dx)
+            };
+            let mut sim = Simulation::new(params, fluid, boundary, domain, None).unwrap();
+            let start = sim.energy_budget();
+            while sim.time() < 0.2 {
+                sim.step(0.2).unwrap();
+            }
+            let end = sim.energy_budget();
+            let mgh = sim.mass_initial() * 9.81 * 0.3;
+            assert!(
+                end.kinetic > 1e-3 * mgh,
+                "{model:?}: the block moves: {end:?}"
+            );
+            assert!(end.dissipated > 0.0 && end.dissipated_artificial == 0.0);
+            assert!(
+                end.density_diffusion.abs() < 1e-9 * mgh,
+                "{model:?}: {end:?}"
+            );
+            let drift = (end.total() - start.total()) / mgh;
+            assert!(
+                drift.abs() < 1e-3,
+                "{model:?}: drift {drift:e}: {start:?} -> {end:?}"
+            );
         }
-        let end = sim.energy_budget();
-        let mgh = sim.mass_initial() * 9.81 * 0.3;
-        assert!(end.kinetic > 1e-3 * mgh, "the block moves: {end:?}");
-        assert!(end.dissipated > 0.0 && end.dissipated_artificial == 0.0);
-        assert!(end.density_diffusion.abs() < 1e-9 * mgh, "{end:?}");
-        let drift = (end.total() - start.total()) / mgh;
-        assert!(drift.abs() < 1e-3, "drift {drift:e}: {start:?} -> {end:?}");
     }
 
     /// A falling block passes into a sink: its mass is counted there, not lost.
