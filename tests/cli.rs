@@ -360,3 +360,42 @@ fn a_box_obstacle_and_probes_in_a_tank_of_any_size() {
         "impact at {wet:?}"
     );
 }
+
+/// `dambreak bench --json` prints one JSON object with the keys scripts read,
+/// counting what it timed; bad arguments get exit code 2.
+#[test]
+fn bench_prints_one_json_object_with_its_measurements() {
+    let o = common::dambreak(&[
+        "bench",
+        "--particles",
+        "2000",
+        "--steps",
+        "3",
+        "--warmup-steps",
+        "1",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    let n = v["particles"].as_u64().unwrap();
+    assert!((1700..=2300).contains(&n), "{v}");
+    assert_eq!(v["steps"], 3);
+    assert_eq!(v["threads"], 1);
+    assert_eq!(v["h_over_dx"], 1.3);
+    for key in [
+        "particle_steps_per_s",
+        "interactions_per_s",
+        "interactions_per_particle_step",
+    ] {
+        assert!(v[key].as_f64().unwrap() > 0.0, "{key}: {v}");
+    }
+    // Bytes per particle where the OS reports the peak resident set.
+    if cfg!(target_os = "linux") {
+        assert!(v["bytes_per_particle"].as_f64().unwrap() > 0.0, "{v}");
+    }
+    let (code, err) = stderr_of(&["bench", "--particles", "10"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--particles 10"), "{err}");
+}

@@ -1,6 +1,7 @@
 //! `dambreak`: a thin command line over the `dambreak-sph` solver and the
 //! `dambreak-io` case files and outputs.
 
+mod bench;
 mod check;
 mod flood;
 mod front;
@@ -62,6 +63,43 @@ enum Command {
     },
     /// Turn a DEM into boundary particles and print a summary of it.
     Terrain(terrain_cmd::TerrainArgs),
+    /// Time the solver on a standard 3D dam break (no outputs): particle-steps/s,
+    /// interactions/s, bytes per particle, threads and h/dx.
+    Bench {
+        /// Fluid particles in the water column (about; the lattice is fitted).
+        #[arg(long, default_value_t = 100_000)]
+        particles: usize,
+        /// Steps timed, after the warm-up.
+        #[arg(long, default_value_t = 50)]
+        steps: u64,
+        /// Untimed steps first (the first steps touch every page once).
+        #[arg(long, default_value_t = 5)]
+        warmup_steps: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// h / dx.
+        #[arg(long, default_value_t = 1.3)]
+        h_over_dx: f64,
+        /// Print one JSON object on stdout instead of the text report.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Sizes the global thread pool; `None` leaves rayon's default (all cores).
+fn set_threads(threads: Option<usize>) -> Result<(), ExitCode> {
+    if let Some(n) = threads {
+        if n == 0 {
+            eprintln!("error: --threads 0: expected at least 1");
+            return Err(ExitCode::from(2));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .expect("the pool is built once");
+    }
+    Ok(())
 }
 
 /// Reads a case, applies `--set` overrides and checks it; prints the error.
@@ -93,15 +131,8 @@ fn main() -> ExitCode {
             quiet,
             overwrite,
         } => {
-            if let Some(n) = threads {
-                if n == 0 {
-                    eprintln!("error: --threads 0: expected at least 1");
-                    return ExitCode::from(2);
-                }
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build_global()
-                    .expect("the pool is built once");
+            if let Err(code) = set_threads(threads) {
+                return code;
             }
             if let Some(u) = until {
                 if !(u.is_finite() && u > 0.0) {
@@ -156,5 +187,40 @@ fn main() -> ExitCode {
                 ExitCode::from(code)
             }
         },
+        Command::Bench {
+            particles,
+            steps,
+            warmup_steps,
+            threads,
+            h_over_dx,
+            json,
+        } => {
+            if let Err(code) = set_threads(threads) {
+                return code;
+            }
+            let opts = bench::BenchOptions {
+                particles,
+                steps,
+                warmup_steps,
+                h_over_dx,
+            };
+            match bench::bench(&opts) {
+                Ok(report) if json => {
+                    println!(
+                        "{}",
+                        serde_json::to_string(&report).expect("the report serialises")
+                    );
+                    ExitCode::SUCCESS
+                }
+                Ok(report) => {
+                    println!("{}", report.text());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: dambreak bench: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
     }
 }

@@ -7,7 +7,7 @@ use dambreak_diagnostics::FluidSample;
 use dambreak_io::atomic::{OutputError, write_text};
 use dambreak_io::case::{Case, Format};
 use dambreak_io::frames::{self, Frame, FrameIndex};
-use dambreak_sph::{FluidParticles, Simulation, SphError, Vec3};
+use dambreak_sph::{FluidParticles, SphError, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -305,17 +305,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     }
     let fluid_particles = built.fluid.len();
     let boundary_particles = built.boundary.len();
-    let mut sim = Simulation::new(
-        built.params,
-        built.fluid,
-        built.boundary,
-        built.domain,
-        Some(built.solid),
-    )
-    .map_err(|e| RunError::Input(e.to_string()))?;
-    if let Some(sink) = built.sink {
-        sim.set_sink(sink);
-    }
+    let mut sim = built
+        .into_simulation()
+        .map_err(|e| RunError::Input(e.to_string()))?;
     prepare_output_dir(&opts.out, opts.overwrite)?;
     let energy_initial = sim.kinetic_energy() + sim.potential_energy();
     let budget_initial = sim.energy_budget();

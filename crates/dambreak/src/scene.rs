@@ -3,8 +3,8 @@
 use crate::terrain_scene::{self, TerrainReport};
 use dambreak_io::case::{Case, Scene, SoundSpeed, Tank, Triple};
 use dambreak_sph::{
-    BoundaryParticles, Domain, FluidParticles, SchemeParams, Sink, Solid, Tait, TankWalls, Vec3,
-    setup,
+    BoundaryParticles, Domain, FluidParticles, SchemeParams, Simulation, Sink, Solid, Tait,
+    TankWalls, Vec3, setup,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -41,6 +41,23 @@ pub struct GroundInfo {
     /// The water of the reservoir and the initial-depth fill, as the
     /// particles stand for it (the sea's is not counted) [m^3].
     pub flood_water_m3: f64,
+}
+
+impl Built {
+    /// The solver set up on this scene, with its sink.
+    pub fn into_simulation(self) -> Result<Simulation, dambreak_sph::SphError> {
+        let mut sim = Simulation::new(
+            self.params,
+            self.fluid,
+            self.boundary,
+            self.domain,
+            Some(self.solid),
+        )?;
+        if let Some(sink) = self.sink {
+            sim.set_sink(sink);
+        }
+        Ok(sim)
+    }
 }
 
 fn v(t: Triple) -> Vec3 {

@@ -768,6 +768,10 @@ impl Simulation {
     pub fn active_boundary_mean(&self) -> f64 {
         self.active_boundary_steps as f64 / self.steps.max(1) as f64
     }
+    /// Boundary particles with fluid in reach at the last step.
+    pub fn active_boundary_last(&self) -> usize {
+        self.grid.active_boundary.len()
+    }
     pub fn stage_times(&self) -> StageTimes {
         self.times
     }

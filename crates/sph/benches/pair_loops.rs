@@ -1,0 +1,152 @@
+//! `cargo bench -p dambreak-sph`: the neighbour grid, the force loop and a
+//! whole step on a 3D dam break (a water column in a tank, h = 1.3 dx) at
+//! several sizes. The force loop's throughput is in interactions (pairs
+//! within the support evaluated, as `summary.json` counts them), the grid's
+//! and the step's in fluid particles.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dambreak_sph::interaction::{PairSets, SetView};
+use dambreak_sph::kernel::CubicSpline;
+use dambreak_sph::momentum::{self, ForcePower, MomentumTerms};
+use dambreak_sph::neighbour_grid::{CellLattice, NeighbourGrid};
+use dambreak_sph::*;
+use std::hint::black_box;
+
+/// Fluid particles in the column, about (the lattice is fitted).
+const SIZES: &[usize] = &[10_000, 40_000, 160_000];
+const G: f64 = 9.81;
+
+/// A column of about `target` particles (2 : 1 : 2 in x, y, z) in a tank
+/// four columns long, walls three layers thick: fluid positions in lattice
+/// order, wall positions, the spacing and the equation of state.
+fn scene(target: usize) -> (Vec<Vec3>, Vec<Vec3>, f64, Tait) {
+    let (a, b, c) = (0.4, 0.2, 0.4);
+    let dx = (a * b * c / target as f64).cbrt();
+    let fluid = setup::lattice_box(Vec3::zeros(), Vec3::new(a, b, c), dx);
+    let walls = setup::tank_walls(Vec3::zeros(), Vec3::new(4.0 * a, b, 1.5 * c), dx, 3);
+    let eos = Tait::new(1000.0, 10.0 * (2.0 * G * c).sqrt(), 7);
+    (fluid, walls, dx, eos)
+}
+
+fn params(dx: f64, eos: Tait) -> SchemeParams {
+    SchemeParams {
+        kernel: KernelKind::CubicSpline,
+        h: 1.3 * dx,
+        eos,
+        viscosity: 1e-3,
+        artificial_viscosity: 0.01,
+        xi: CLEARY_XI_3D,
+        eta2_over_h2: 0.01,
+        gravity: Vec3::new(0.0, 0.0, -G),
+        density_diffusion: Some(0.1),
+        boundary: BoundaryModel::Dynamic,
+        time_step: TimeStepFactors::default(),
+        density_band: (0.8, 1.25),
+    }
+}
+
+fn domain() -> Domain {
+    Domain {
+        min: Vec3::new(-0.2, -0.2, -0.2),
+        max: Vec3::new(1.8, 0.4, 1.0),
+    }
+}
+
+fn neighbour_grid(c: &mut Criterion) {
+    let mut group = c.benchmark_group("neighbour_grid");
+    group.sample_size(20);
+    for &n in SIZES {
+        let (fluid, walls, dx, _) = scene(n);
+        let d = domain();
+        let lattice = CellLattice::new(d.min, d.max, 2.6 * dx);
+        let (mut grid, _) = NeighbourGrid::new(lattice, &walls);
+        group.throughput(Throughput::Elements(fluid.len() as u64));
+        group.bench_with_input(
+            BenchmarkId::from_parameter(fluid.len()),
+            &fluid,
+            |bench, f| bench.iter(|| black_box(grid.update_fluid(f))),
+        );
+    }
+    group.finish();
+}
+
+fn force_loop(c: &mut Criterion) {
+    let mut group = c.benchmark_group("force_loop");
+    group.sample_size(10);
+    for &n in SIZES {
+        let (fluid, walls, dx, eos) = scene(n);
+        let d = domain();
+        let h = 1.3 * dx;
+        let lattice = CellLattice::new(d.min, d.max, 2.0 * h);
+        let (mut grid, wall_order) = NeighbourGrid::new(lattice, &walls);
+        let walls: Vec<Vec3> = wall_order.iter().map(|&i| walls[i as usize]).collect();
+        let order = grid.update_fluid(&fluid);
+        let pos: Vec<Vec3> = order.iter().map(|&i| fluid[i as usize]).collect();
+        let rho: Vec<f64> = pos
+            .iter()
+            .map(|p| setup::hydrostatic_density(&eos, G, 0.4 - p.z))
+            .collect();
+        let p_over_rho2: Vec<f64> = rho.iter().map(|&r| eos.pressure(r) / (r * r)).collect();
+        let (vel, mass) = (
+            vec![Vec3::zeros(); pos.len()],
+            vec![1000.0 * dx.powi(3); pos.len()],
+        );
+        let wall_rho = vec![1000.0; walls.len()];
+        let wall_mass = vec![1000.0 * dx.powi(3); walls.len()];
+        let zeros = vec![0.0; walls.len()];
+        let sets = PairSets {
+            kernel: CubicSpline::new(h),
+            grid: &grid,
+            fluid: SetView {
+                pos: &pos,
+                vel: &vel,
+                rho: &rho,
+                mass: &mass,
+                p_over_rho2: &p_over_rho2,
+            },
+            boundary: SetView {
+                pos: &walls,
+                vel: &[],
+                rho: &wall_rho,
+                mass: &wall_mass,
+                p_over_rho2: &zeros,
+            },
+        };
+        let terms = MomentumTerms::new(Vec3::new(0.0, 0.0, -G), 1e-3, CLEARY_XI_3D, 0.01 * h * h);
+        let mut acc = vec![Vec3::zeros(); pos.len()];
+        let mut power = vec![ForcePower::default(); pos.len()];
+        let interactions = momentum::fluid_accelerations(&sets, &terms, &mut acc, &mut power);
+        group.throughput(Throughput::Elements(interactions));
+        group.bench_function(BenchmarkId::from_parameter(pos.len()), |bench| {
+            bench.iter(|| {
+                black_box(momentum::fluid_accelerations(
+                    &sets, &terms, &mut acc, &mut power,
+                ))
+            })
+        });
+    }
+    group.finish();
+}
+
+fn step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("step");
+    group.sample_size(10);
+    for &n in SIZES {
+        let (fluid_pos, walls, dx, eos) = scene(n);
+        let mut fluid = FluidParticles::default();
+        fluid.push_lattice(&fluid_pos, dx, |p| {
+            setup::hydrostatic_density(&eos, G, 0.4 - p.z)
+        });
+        let mut boundary = BoundaryParticles::default();
+        boundary.push_lattice(&walls, dx, 1000.0);
+        let mut sim = Simulation::new(params(dx, eos), fluid, boundary, domain(), None).unwrap();
+        group.throughput(Throughput::Elements(fluid_pos.len() as u64));
+        group.bench_function(BenchmarkId::from_parameter(fluid_pos.len()), |bench| {
+            bench.iter(|| black_box(sim.step(f64::INFINITY).unwrap()))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, neighbour_grid, force_loop, step);
+criterion_main!(benches);
