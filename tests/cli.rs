@@ -399,3 +399,68 @@ fn bench_prints_one_json_object_with_its_measurements() {
     assert_eq!(code, 2);
     assert!(err.contains("--particles 10"), "{err}");
 }
+
+/// SIGINT or SIGTERM stops a run at the next step boundary: exit code 130,
+/// a frame of the state reached, and the summary with status "interrupted".
+#[cfg(unix)]
+#[test]
+fn a_signal_stops_the_run_with_its_outputs_and_summary() {
+    use std::process::{Command, Stdio};
+    for signal in ["-INT", "-TERM"] {
+        let dir = tempfile::tempdir().unwrap();
+        let case = write_case(
+            dir.path(),
+            &SMALL.replace("end_time_s: 0.5", "end_time_s: 1000.0"),
+        );
+        let out = dir.path().join("o");
+        let child = Command::new(env!("CARGO_BIN_EXE_dambreak"))
+            .args([
+                "run",
+                case.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .args(["--set", r#"output.format=["csv"]"#])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Frame 0 is written after the handlers are installed.
+        let first = out.join("frames/frame_00000.csv");
+        let started = std::time::Instant::now();
+        while !first.exists() {
+            assert!(started.elapsed().as_secs() < 60, "the run did not start");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let sent = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(130), "{signal}: {err}");
+        assert!(err.contains("interrupted at t = "), "{err}");
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(s["status"], "interrupted");
+        assert_eq!(s["stopped_by"], "interrupted");
+        let t = s["sim_time_s"].as_f64().unwrap();
+        assert!(t > 0.0 && t < 1000.0, "{s}");
+        // The last frame is the state the run stopped at.
+        let index = std::fs::read_to_string(out.join("frames/index.csv")).unwrap();
+        let last: f64 = index
+            .lines()
+            .last()
+            .unwrap()
+            .split(',')
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(last, t, "{index}");
+        assert!(s["mass_balance_relative_error"].as_f64().unwrap().abs() < 1e-12);
+    }
+}

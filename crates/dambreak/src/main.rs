@@ -158,6 +158,10 @@ fn main() -> ExitCode {
                     eprintln!("error: {}: {e}", case.display());
                     ExitCode::from(2)
                 }
+                Err(e @ run::RunError::Interrupted { .. }) => {
+                    eprintln!("{}: {e}", case.display());
+                    ExitCode::from(130)
+                }
                 Err(e) => {
                     eprintln!("error: {}: {e}", case.display());
                     ExitCode::from(1)

@@ -42,6 +42,32 @@ pub enum RunError {
     /// The solver went unstable: exit code 1 (summary and frames are written).
     #[error("{0}")]
     Unstable(SphError),
+    /// SIGINT or SIGTERM stopped the run between two steps: exit code 130
+    /// (the outputs so far, a frame of the state reached and the summary,
+    /// with status "interrupted", are written).
+    #[error(
+        "interrupted at t = {time:.6} s after step {step}: the outputs so far and summary.json are written"
+    )]
+    Interrupted { time: f64, step: u64 },
+}
+
+/// Set by SIGINT or SIGTERM; the run loop stops at the next step boundary.
+/// A second signal while the first is pending ends the process at once.
+fn stop_on_signals() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        // Order matters: the conditional shutdown checks the flag before it is set.
+        let registered =
+            signal_hook::flag::register_conditional_shutdown(signal, 130, flag.clone())
+                .and_then(|_| signal_hook::flag::register(signal, flag.clone()));
+        if let Err(e) = registered {
+            tracing::warn!(
+                "cannot handle signal {signal}: {e}; an interrupt will lose the summary"
+            );
+        }
+    }
+    flag
 }
 
 #[derive(Serialize)]
@@ -126,7 +152,7 @@ struct Summary<'a> {
     terrain: Option<crate::terrain_scene::TerrainReport>,
     /// Flood maps, front, gauges and the comparison with observations.
     diagnostics: Option<dambreak_diagnostics::DiagnosticsSummary>,
-    /// Why the run ended: "end_time", "max_steps", "front_reached_path_end" or "unstable".
+    /// Why the run ended: "end_time", "max_steps", "front_reached_path_end", "unstable" or "interrupted".
     stopped_by: &'static str,
 }
 
@@ -359,8 +385,11 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let mut last_draw = Instant::now();
     let mut stopped_by = "end_time";
     let mut diagnostics_time = std::time::Duration::ZERO;
+    let stop_requested = stop_on_signals();
+    let mut interrupted = false;
     loop {
         let t = sim.time();
+        let stop = stop_requested.load(std::sync::atomic::Ordering::Relaxed);
         if let Some(fr) = front.as_mut() {
             fr.sample(t, &sim.fluid().pos);
         }
@@ -387,7 +416,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             && flood
                 .as_ref()
                 .is_some_and(|d| d.front_reached_path_end().is_some());
-        if t + 1e-12 >= next_frame || t >= end || front_done {
+        if t + 1e-12 >= next_frame || t >= end || front_done || stop {
             let o = Instant::now();
             inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
             let pressure = sim.fluid_pressure();
@@ -408,6 +437,13 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                 next_frame += case.output.interval_s;
             }
             output_time += o.elapsed();
+        }
+        if stop {
+            tracing::warn!(time_s = t, step = sim.steps(), "interrupted by a signal");
+            status = "interrupted".into();
+            stopped_by = "interrupted";
+            interrupted = true;
+            break;
         }
         if front_done {
             stopped_by = "front_reached_path_end";
@@ -594,6 +630,10 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     }
     match failure {
         Some(e) => Err(RunError::Unstable(e)),
+        None if interrupted => Err(RunError::Interrupted {
+            time: sim.time(),
+            step: sim.steps(),
+        }),
         None => Ok(()),
     }
 }
