@@ -460,7 +460,8 @@ fn a_signal_stops_the_run_with_its_outputs_and_summary() {
             .unwrap()
             .parse()
             .unwrap();
-        assert_eq!(last, t, "{index}");
+        // (serde_json's default float parsing may be an ulp off.)
+        assert!((last - t).abs() <= 1e-12 * t, "{t}: {index}");
         assert!(s["mass_balance_relative_error"].as_f64().unwrap().abs() < 1e-12);
     }
 }
