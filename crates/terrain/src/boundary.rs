@@ -99,6 +99,10 @@ pub(crate) fn column_surfaces(dem: &Dem, lattice: &ColumnLattice) -> Vec<Option<
         .collect()
 }
 
+/// The most boundary particles a DEM may turn into (about 20 GB of solver
+/// state): more means wild elevations or a spacing far too fine.
+pub const MAX_PARTICLES: f64 = 2e8;
+
 /// Samples the terrain into boundary particles.
 pub fn boundary_particles(
     dem: &Dem,
@@ -156,6 +160,48 @@ pub fn boundary_particles(
         ..Default::default()
     };
     let layers = opts.layers as f64;
+    // Each surface column's depth in particles, counted before anything is
+    // allocated: a wild elevation (a NoData value read as data, a corrupt
+    // file) would otherwise ask for billions of particles.
+    let depth_of = |i: usize, j: usize, z: f64, stretch: f64| -> f64 {
+        // Thick enough along the normal on a slope...
+        let by_slope = (layers * stretch.min(MAX_STEEPNESS)).ceil() - 1.0;
+        // ...and down past the lowest neighbouring surface, so that a
+        // cliff between two columns is a closed wall, not a gap.
+        let lowest_neighbour = neighbour_min(&surf, &lattice, i, j).unwrap_or(z);
+        let by_neighbours = ((z - lowest_neighbour) / s).ceil() + layers - 1.0;
+        by_slope.max(by_neighbours) + 1.0
+    };
+    let (mut total, mut deepest) = (0.0f64, (0.0f64, 0usize, 0usize, 0.0f64));
+    for j in 0..lattice.ny {
+        for i in 0..lattice.nx {
+            if let Some((z, gx, gy)) = surf[j * lattice.nx + i] {
+                let d = depth_of(i, j, z, (1.0 + gx * gx + gy * gy).sqrt());
+                total += d;
+                if d > deepest.0 {
+                    deepest = (d, i, j, z);
+                }
+            } else if let EdgeMode::Wall { height } = opts.edges {
+                let w = wall_column(&lattice, &surf, i, j, opts.layers, height);
+                let (count, top) = w.map_or((0.0, 0.0), |w| (w.count as f64, w.top));
+                total += count;
+                if count > deepest.0 {
+                    deepest = (count, i, j, top);
+                }
+            }
+        }
+    }
+    // NaN-safe: a NaN total is refused too.
+    if total.is_nan() || total > MAX_PARTICLES {
+        let (d, i, j, z) = deepest;
+        let (x, y) = lattice.centre(i, j);
+        return Err(TerrainError::invalid(
+            "terrain",
+            format!(
+                "{total:.3e} boundary particles at {s} m spacing: expected at most {MAX_PARTICLES:e}. The deepest column, at ({x:.1}, {y:.1}) with its surface at {z:.6e} m, needs {d:.3e} particles to reach down past its lowest neighbour: check the elevations (a NoData value read as data?), crop the DEM or use a coarser spacing"
+            ),
+        ));
+    }
     for j in 0..lattice.ny {
         for i in 0..lattice.nx {
             let (x, y) = lattice.centre(i, j);
@@ -164,13 +210,7 @@ pub fn boundary_particles(
                 if stretch > MAX_STEEPNESS {
                     out.capped_columns += 1;
                 }
-                // Thick enough along the normal on a slope...
-                let by_slope = (layers * stretch.min(MAX_STEEPNESS)).ceil() - 1.0;
-                // ...and down past the lowest neighbouring surface, so that a
-                // cliff between two columns is a closed wall, not a gap.
-                let lowest_neighbour = neighbour_min(&surf, &lattice, i, j).unwrap_or(z);
-                let by_neighbours = ((z - lowest_neighbour) / s).ceil() + layers - 1.0;
-                let depth = by_slope.max(by_neighbours) as usize + 1;
+                let depth = depth_of(i, j, z, stretch) as usize;
                 let n = Vector3::new(-gx, -gy, 1.0) / stretch;
                 let area = s * s * stretch;
                 for k in 0..depth {
@@ -184,7 +224,9 @@ pub fn boundary_particles(
                 }
                 out.surface_columns += 1;
             } else if let EdgeMode::Wall { height } = opts.edges {
-                push_wall_column(&mut out, &lattice, &surf, i, j, opts.layers, height);
+                if let Some(w) = wall_column(&lattice, &surf, i, j, opts.layers, height) {
+                    push_wall_column(&mut out, &lattice, i, j, w);
+                }
             }
         }
     }
@@ -272,17 +314,47 @@ impl SurfaceGrid {
     }
 }
 
-/// A wall column at an invalid lattice point within `layers` columns of valid
-/// data: from below the lowest neighbouring terrain to `height` above the highest.
+/// Pushes the particles of wall column `w` at lattice point (i, j).
 fn push_wall_column(
     out: &mut TerrainParticles,
+    lattice: &ColumnLattice,
+    i: usize,
+    j: usize,
+    w: WallColumn,
+) {
+    let (x, y) = lattice.centre(i, j);
+    let s = lattice.spacing;
+    for k in 0..w.count {
+        out.push(
+            Vector3::new(x, y, w.top - k as f64 * s),
+            w.normal,
+            s * s,
+            w.distance as u16,
+            true,
+        );
+    }
+    out.wall_columns += 1;
+}
+
+/// A wall column at an invalid lattice point within `layers` columns of
+/// valid data, from below the lowest neighbouring terrain to `height` above
+/// the highest: its top, particle count, normal (towards the data) and
+/// distance in columns from the data.
+struct WallColumn {
+    top: f64,
+    count: usize,
+    normal: Vector3<f64>,
+    distance: usize,
+}
+
+fn wall_column(
     lattice: &ColumnLattice,
     surf: &[Option<(f64, f64, f64)>],
     i: usize,
     j: usize,
     layers: usize,
     height: f64,
-) {
+) -> Option<WallColumn> {
     let s = lattice.spacing;
     let r = layers as isize;
     let (mut zmin, mut zmax, mut dist) = (f64::INFINITY, f64::NEG_INFINITY, usize::MAX);
@@ -303,27 +375,21 @@ fn push_wall_column(
         }
     }
     if dist == usize::MAX {
-        return;
+        return None;
     }
-    let n = if towards.norm() > 0.0 {
+    let normal = if towards.norm() > 0.0 {
         towards.normalize()
     } else {
         Vector3::z()
     };
-    let (x, y) = lattice.centre(i, j);
     let top = zmax + height;
     let bottom = zmin - layers as f64 * s;
-    let count = ((top - bottom) / s).floor() as usize + 1;
-    for k in 0..count {
-        out.push(
-            Vector3::new(x, y, top - k as f64 * s),
-            n,
-            s * s,
-            dist as u16,
-            true,
-        );
-    }
-    out.wall_columns += 1;
+    Some(WallColumn {
+        top,
+        count: ((top - bottom) / s).floor() as usize + 1,
+        normal,
+        distance: dist,
+    })
 }
 
 #[cfg(test)]
@@ -352,6 +418,35 @@ mod tests {
             // Half a spacing below the DEM, then a spacing apart.
             assert!((p.pos[k].z - (9.5 - p.layer[k] as f64)).abs() < 1e-12);
         }
+    }
+
+    /// A single wild elevation (a corrupt file, a NoData value read as data)
+    /// is refused before anything is allocated, naming the column.
+    #[test]
+    fn a_wild_elevation_is_refused_before_allocating() {
+        let dem = synthetic::from_fn(20, 20, 1.0, |x, y| {
+            // synthetic DEMs start at (1000, 2000).
+            if (x - 1010.5).abs() < 1.0 && (y - 2010.5).abs() < 1.0 {
+                4.6e18
+            } else {
+                0.0
+            }
+        });
+        let err = boundary_particles(
+            &dem,
+            &BoundaryOptions {
+                spacing: 1.0,
+                layers: 3,
+                edges: EdgeMode::Open,
+            },
+        )
+        .map(|(p, _)| p.len())
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("expected at most 2e8") && err.contains("e18 m"),
+            "{err}"
+        );
     }
 
     #[test]
