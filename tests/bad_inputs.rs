@@ -39,14 +39,21 @@ fn every_bad_input_in_the_corpus_gets_its_error_and_exit_code_2() {
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
     {
-        let parts: Vec<&str> = line.splitn(3, " | ").collect();
-        let [file, kind, expected] = parts[..] else {
-            panic!("expected.txt: `{line}` is not `file | command | expected`");
+        let parts: Vec<&str> = line.split(" | ").collect();
+        let (file, kind, expected) = match parts[..] {
+            [file, kind, _, with_gdal] if cfg!(feature = "gdal") => (file, kind, with_gdal),
+            [file, kind, expected, ..] => (file, kind, expected),
+            _ => panic!("expected.txt: `{line}` is not `file | command | expected [| with gdal]`"),
         };
+        listed.push(file.to_string());
         let path = corpus().join(file);
         let args = command_for(kind, &path);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let (code, err) = run(&args);
+        if expected == "accepted" {
+            assert_eq!(code, Some(0), "{file}: {err}");
+            continue;
+        }
         assert_eq!(code, Some(2), "{file}: {err}");
         assert!(
             err.contains(expected),
@@ -57,7 +64,6 @@ fn every_bad_input_in_the_corpus_gets_its_error_and_exit_code_2() {
             "{file}: the error does not name the file: {err}"
         );
         assert!(!err.contains("panicked"), "{file}: {err}");
-        listed.push(file.to_string());
     }
     // Every file of the corpus is in the table.
     for entry in std::fs::read_dir(corpus()).unwrap() {
