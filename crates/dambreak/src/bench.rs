@@ -14,10 +14,10 @@
 //! resident set over the fluid particles, so the boundary's memory counts
 //! against it), the thread count and h/dx.
 
-use crate::run::peak_rss_bytes;
+use crate::run::{StageSeconds, peak_rss_bytes};
 use crate::scene;
 use dambreak_io::case::Case;
-use dambreak_sph::{Simulation, StageTimes};
+use dambreak_sph::Simulation;
 use serde::Serialize;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -55,30 +55,8 @@ pub struct BenchReport {
     /// Peak resident set / fluid particles (null where the OS does not say).
     pub bytes_per_particle: Option<f64>,
     pub peak_rss_bytes: Option<u64>,
-    /// Wall time of each stage over the timed steps [s].
+    /// Wall time of each stage over the timed steps [s] (`output` is 0: none is written).
     pub stage_seconds: StageSeconds,
-}
-
-#[derive(Debug, Serialize)]
-pub struct StageSeconds {
-    pub neighbour_grid: f64,
-    pub density_rate: f64,
-    pub forces: f64,
-    pub integrate: f64,
-    pub diagnostics: f64,
-}
-
-impl StageSeconds {
-    fn between(before: &StageTimes, after: &StageTimes) -> Self {
-        let d = |a: Duration, b: Duration| (b - a).as_secs_f64();
-        Self {
-            neighbour_grid: d(before.neighbour_grid, after.neighbour_grid),
-            density_rate: d(before.density_rate, after.density_rate),
-            forces: d(before.forces, after.forces),
-            integrate: d(before.integrate, after.integrate),
-            diagnostics: d(before.diagnostics, after.diagnostics),
-        }
-    }
 }
 
 /// The spacing at which the column holds about `particles` particles.
@@ -162,7 +140,11 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, String> {
         interactions_per_particle_step: interactions as f64 / particle_steps as f64,
         bytes_per_particle: peak.map(|b| b as f64 / particles as f64),
         peak_rss_bytes: peak,
-        stage_seconds: StageSeconds::between(&times_before, &sim.stage_times()),
+        stage_seconds: StageSeconds::new(
+            &sim.stage_times().since(&times_before),
+            Duration::ZERO,
+            Duration::ZERO,
+        ),
     })
 }
 

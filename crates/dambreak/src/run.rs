@@ -7,7 +7,7 @@ use dambreak_diagnostics::FluidSample;
 use dambreak_io::atomic::{OutputError, write_text};
 use dambreak_io::case::{Case, Format};
 use dambreak_io::frames::{self, Frame, FrameIndex};
-use dambreak_sph::{FluidParticles, SphError, Vec3};
+use dambreak_sph::{FluidParticles, SphError, StageTimes, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -70,14 +70,33 @@ fn stop_on_signals() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     flag
 }
 
-#[derive(Serialize)]
-struct StageSeconds {
-    neighbour_grid: f64,
-    density_rate: f64,
-    forces: f64,
-    integrate: f64,
-    diagnostics: f64,
-    output: f64,
+/// Wall time per stage [s], as `summary.json` and `dambreak bench` report it.
+#[derive(Debug, Serialize)]
+pub struct StageSeconds {
+    pub neighbour_grid: f64,
+    pub density_rate: f64,
+    pub forces: f64,
+    pub integrate: f64,
+    pub diagnostics: f64,
+    pub output: f64,
+}
+
+impl StageSeconds {
+    /// The solver's stage times, with the driver's own diagnostics and output time.
+    pub fn new(
+        t: &StageTimes,
+        driver_diagnostics: std::time::Duration,
+        output: std::time::Duration,
+    ) -> Self {
+        Self {
+            neighbour_grid: t.neighbour_grid.as_secs_f64(),
+            density_rate: t.density_rate.as_secs_f64(),
+            forces: t.forces.as_secs_f64(),
+            integrate: t.integrate.as_secs_f64(),
+            diagnostics: (t.diagnostics + driver_diagnostics).as_secs_f64(),
+            output: output.as_secs_f64(),
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -561,14 +580,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         interactions: sim.interactions(),
         interactions_per_s: sim.interactions() as f64 / step_wall,
         interactions_per_particle_step: sim.interactions() as f64 / particle_steps.max(1.0),
-        stage_seconds: StageSeconds {
-            neighbour_grid: st.neighbour_grid.as_secs_f64(),
-            density_rate: st.density_rate.as_secs_f64(),
-            forces: st.forces.as_secs_f64(),
-            integrate: st.integrate.as_secs_f64(),
-            diagnostics: st.diagnostics.as_secs_f64() + diagnostics_time.as_secs_f64(),
-            output: output_time.as_secs_f64(),
-        },
+        stage_seconds: StageSeconds::new(&st, diagnostics_time, output_time),
         mass_initial_kg: m0,
         mass_final_kg: m1,
         mass_outflow_kg: mout,

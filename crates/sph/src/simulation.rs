@@ -44,6 +44,17 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
+    /// The time spent in each stage since `earlier` (an earlier reading of the same run).
+    pub fn since(&self, earlier: &StageTimes) -> StageTimes {
+        StageTimes {
+            neighbour_grid: self.neighbour_grid - earlier.neighbour_grid,
+            density_rate: self.density_rate - earlier.density_rate,
+            forces: self.forces - earlier.forces,
+            integrate: self.integrate - earlier.integrate,
+            diagnostics: self.diagnostics - earlier.diagnostics,
+        }
+    }
+
     pub fn total(&self) -> Duration {
         self.neighbour_grid + self.density_rate + self.forces + self.integrate + self.diagnostics
     }
