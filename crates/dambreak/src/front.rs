@@ -3,7 +3,8 @@
 
 use dambreak_sph::Vec3;
 
-/// Samples of the front position.
+/// Samples of the front position (serialised whole for checkpoints).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct FrontTracker {
     origin: f64,
     bin: f64,

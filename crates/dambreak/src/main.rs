@@ -52,6 +52,21 @@ enum Command {
         #[arg(long)]
         overwrite: bool,
     },
+    /// Continue a run from the newest checkpoint in its output directory
+    /// (bit-identical to the run that was not stopped).
+    Resume {
+        /// The run's output directory (it holds checkpoints/).
+        dir: PathBuf,
+        /// Simulated time to stop at [s] (default: the stopped run's end).
+        #[arg(long)]
+        until: Option<f64>,
+        /// Worker threads (default: all cores; any count gives the same result).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar or final report.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Load a case and print what it would run (particles, volumes, dt,
     /// memory and time estimates) as JSON, without running it.
     Check {
@@ -103,14 +118,62 @@ fn set_threads(threads: Option<usize>) -> Result<(), ExitCode> {
 }
 
 /// Reads a case, applies `--set` overrides and checks it; prints the error.
-fn load_case(case: &std::path::Path, set: &[String]) -> Result<Case, ExitCode> {
-    Case::from_file(case)
+/// Returns the case and the file's text.
+fn load_case(case: &std::path::Path, set: &[String]) -> Result<(Case, String), ExitCode> {
+    let fail = |e: dambreak_io::case::CaseError| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    };
+    let text = std::fs::read_to_string(case).map_err(|source| {
+        fail(dambreak_io::case::CaseError::Io {
+            file: case.into(),
+            source,
+        })
+    })?;
+    Case::from_ron(&text, case)
         .and_then(|c| dambreak_io::overrides::apply(&c, set))
         .and_then(|c| c.validate(case).map(|_| c))
-        .map_err(|e| {
-            eprintln!("error: {e}");
-            ExitCode::from(2)
-        })
+        .map(|c| (c, text))
+        .map_err(fail)
+}
+
+/// `--until`: a simulated time > 0.
+fn check_until(until: Option<f64>) -> Result<(), ExitCode> {
+    match until {
+        Some(u) if !(u.is_finite() && u > 0.0) => {
+            eprintln!("error: --until {u}: expected a simulated time > 0 s");
+            Err(ExitCode::from(2))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The exit code for a run's outcome: 2 for bad input, 130 when a signal
+/// stopped it, 1 for any other failure. `what` names the case or directory.
+fn run_exit(result: Result<(), run::RunError>, what: &std::path::Path) -> ExitCode {
+    use run::RunError;
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e @ RunError::Interrupted { .. }) => {
+            eprintln!("{}: {e}", what.display());
+            ExitCode::from(130)
+        }
+        Err(e) => {
+            eprintln!("error: {}: {e}", what.display());
+            let input = matches!(
+                e,
+                RunError::Input(_)
+                    | RunError::Checkpoint(
+                        dambreak_io::checkpoint::CheckpointError::Missing { .. }
+                            | dambreak_io::checkpoint::CheckpointError::Read { .. }
+                            | dambreak_io::checkpoint::CheckpointError::NotACheckpoint { .. }
+                            | dambreak_io::checkpoint::CheckpointError::Version { .. }
+                            | dambreak_io::checkpoint::CheckpointError::Damaged { .. }
+                    )
+            );
+            ExitCode::from(if input { 2 } else { 1 })
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -131,46 +194,39 @@ fn main() -> ExitCode {
             quiet,
             overwrite,
         } => {
-            if let Err(code) = set_threads(threads) {
+            if let Err(code) = set_threads(threads).and_then(|_| check_until(until)) {
                 return code;
             }
-            if let Some(u) = until {
-                if !(u.is_finite() && u > 0.0) {
-                    eprintln!("error: --until {u}: expected a simulated time > 0 s");
-                    return ExitCode::from(2);
-                }
-            }
-            let parsed = match load_case(&case, &set) {
+            let (parsed, case_text) = match load_case(&case, &set) {
                 Ok(c) => c,
                 Err(code) => return code,
             };
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&parsed.name));
             let opts = run::RunOptions {
                 case_file: case.clone(),
+                case_text,
+                set,
                 out,
                 until,
                 quiet,
                 overwrite,
             };
-            match run::run(&parsed, &opts) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e @ run::RunError::Input(_)) => {
-                    eprintln!("error: {}: {e}", case.display());
-                    ExitCode::from(2)
-                }
-                Err(e @ run::RunError::Interrupted { .. }) => {
-                    eprintln!("{}: {e}", case.display());
-                    ExitCode::from(130)
-                }
-                Err(e) => {
-                    eprintln!("error: {}: {e}", case.display());
-                    ExitCode::from(1)
-                }
+            run_exit(run::run(&parsed, &opts), &case)
+        }
+        Command::Resume {
+            dir,
+            until,
+            threads,
+            quiet,
+        } => {
+            if let Err(code) = set_threads(threads).and_then(|_| check_until(until)) {
+                return code;
             }
+            run_exit(run::resume(&dir, until, quiet), &dir)
         }
         Command::Check { case, set } => {
             let parsed = match load_case(&case, &set) {
-                Ok(c) => c,
+                Ok((c, _)) => c,
                 Err(code) => return code,
             };
             match check::run(&parsed, &case) {

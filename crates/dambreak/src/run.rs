@@ -4,12 +4,14 @@
 use crate::front::FrontTracker;
 use crate::scene;
 use dambreak_diagnostics::FluidSample;
+use dambreak_diagnostics::probes::Probes;
 use dambreak_io::atomic::{OutputError, write_text};
 use dambreak_io::case::{Case, Format};
+use dambreak_io::checkpoint::{self, CheckpointError};
 use dambreak_io::frames::{self, Frame, FrameIndex};
-use dambreak_sph::{FluidParticles, SphError, StageTimes, Vec3};
+use dambreak_sph::{EnergyBudget, FluidParticles, SimulationState, SphError, StageTimes, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -17,6 +19,11 @@ use std::time::Instant;
 pub struct RunOptions {
     /// The case file (locates the data bundle).
     pub case_file: PathBuf,
+    /// The case file's text and the `--set` overrides, as read: a checkpoint
+    /// keeps them, so that `resume` rebuilds the same case even if the file
+    /// has changed since.
+    pub case_text: String,
+    pub set: Vec<String>,
     pub out: PathBuf,
     pub until: Option<f64>,
     pub quiet: bool,
@@ -46,9 +53,71 @@ pub enum RunError {
     /// (the outputs so far, a frame of the state reached and the summary,
     /// with status "interrupted", are written).
     #[error(
-        "interrupted at t = {time:.6} s after step {step}: the outputs so far and summary.json are written"
+        "interrupted at t = {time:.6} s after step {step}: the outputs so far, summary.json and a checkpoint are written; `dambreak resume {}` continues the run", out.display()
     )]
-    Interrupted { time: f64, step: u64 },
+    Interrupted { time: f64, step: u64, out: PathBuf },
+    /// Writing or reading a checkpoint failed: exit code 1 when writing, 2 when
+    /// the checkpoint to resume is missing or damaged.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+}
+
+/// How to rebuild the run a checkpoint belongs to.
+#[derive(Serialize, Deserialize)]
+struct Recipe {
+    dambreak_version: String,
+    /// Absolute, so that the data bundle is found from anywhere.
+    case_file: PathBuf,
+    case_text: String,
+    set: Vec<String>,
+    until: Option<f64>,
+}
+
+/// The driver loop's own state, saved in checkpoints.
+#[derive(Clone, Serialize, Deserialize)]
+struct Progress {
+    frame_no: usize,
+    next_frame: f64,
+    next_checkpoint: f64,
+    inside_walls_max: usize,
+    max_rho: f64,
+    energy_initial: f64,
+    budget_initial: EnergyBudget,
+}
+
+/// A checkpoint as written: borrowed from the running driver. Its fields
+/// and their order are those of [`SavedRun`].
+#[derive(Serialize)]
+struct CheckpointOut<'a> {
+    recipe: &'a Recipe,
+    progress: &'a Progress,
+    sim: SimulationState<'a>,
+    front: Option<&'a FrontTracker>,
+    probes: Option<&'a Probes>,
+    flood: Option<&'a dambreak_diagnostics::Record>,
+    frames: &'a FrameIndex,
+    h5part_steps: usize,
+}
+
+/// A checkpoint as read back.
+#[derive(Deserialize)]
+struct SavedRun {
+    recipe: Recipe,
+    progress: Progress,
+    sim: SimulationState<'static>,
+    front: Option<FrontTracker>,
+    probes: Option<Probes>,
+    flood: Option<dambreak_diagnostics::Record>,
+    frames: FrameIndex,
+    h5part_steps: usize,
+}
+
+/// Where a resumed run started.
+#[derive(Serialize)]
+struct ResumedFrom {
+    checkpoint: PathBuf,
+    step: u64,
+    time_s: f64,
 }
 
 /// Set by SIGINT or SIGTERM; the run loop stops at the next step boundary.
@@ -173,6 +242,11 @@ struct Summary<'a> {
     diagnostics: Option<dambreak_diagnostics::DiagnosticsSummary>,
     /// Why the run ended: "end_time", "max_steps", "front_reached_path_end", "unstable" or "interrupted".
     stopped_by: &'static str,
+    /// The newest checkpoint written, if any.
+    checkpoint_last: Option<PathBuf>,
+    /// Set when this process resumed the run from a checkpoint; then the
+    /// wall times and rates cover only what it ran.
+    resumed_from: Option<ResumedFrom>,
 }
 
 /// VmHWM from /proc/self/status.
@@ -275,6 +349,44 @@ impl FrameWriter {
         })
     }
 
+    /// Continues the frames of a checkpointed run: `index` as saved, and the
+    /// H5Part file cut back to its first `h5part_steps` steps.
+    fn resume(
+        out: &Path,
+        formats: &[Format],
+        index: FrameIndex,
+        h5part_steps: usize,
+    ) -> Result<Self, RunError> {
+        Self::check(formats)?;
+        let _ = h5part_steps;
+        Ok(Self {
+            dir: out.join("frames"),
+            formats: formats.to_vec(),
+            index,
+            #[cfg(feature = "hdf5")]
+            h5part: if formats.contains(&Format::H5part) {
+                Some(
+                    dambreak_io::h5part::H5PartWriter::reopen(
+                        &out.join("particles.h5part"),
+                        h5part_steps,
+                    )
+                    .map_err(RunError::H5Part)?,
+                )
+            } else {
+                None
+            },
+        })
+    }
+
+    /// Steps in the H5Part file so far (0 without one).
+    fn h5part_steps(&self) -> usize {
+        #[cfg(feature = "hdf5")]
+        if let Some(h) = &self.h5part {
+            return h.steps();
+        }
+        0
+    }
+
     fn write(&mut self, n: usize, frame: &Frame<'_>) -> Result<(), RunError> {
         for f in &self.formats {
             let path = match f {
@@ -327,7 +439,76 @@ fn write_frame(
     out.write(n, &frame)
 }
 
+/// Runs `case` from its start.
 pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
+    drive(case, opts, None)
+}
+
+/// Continues the run in `dir` from its newest whole checkpoint, to `until`
+/// (default: where that run was going). The frames, front, probes and maps
+/// are bit for bit those of the uninterrupted run.
+pub fn resume(dir: &Path, until: Option<f64>, quiet: bool) -> Result<(), RunError> {
+    let latest = checkpoint::read_latest::<SavedRun>(&dir.join("checkpoints"))?;
+    for e in &latest.skipped {
+        tracing::warn!("{e}; using an older checkpoint");
+    }
+    let recipe = &latest.value.recipe;
+    let case = Case::from_ron(&recipe.case_text, &recipe.case_file)
+        .and_then(|c| dambreak_io::overrides::apply(&c, &recipe.set))
+        .and_then(|c| c.validate(&recipe.case_file).map(|_| c))
+        .map_err(|e| RunError::Input(format!("{}: {e}", latest.path.display())))?;
+    if recipe.dambreak_version != env!("CARGO_PKG_VERSION") {
+        tracing::warn!(
+            "{}: written by dambreak {}, resumed by {}",
+            latest.path.display(),
+            recipe.dambreak_version,
+            env!("CARGO_PKG_VERSION")
+        );
+    }
+    let opts = RunOptions {
+        case_file: recipe.case_file.clone(),
+        case_text: recipe.case_text.clone(),
+        set: recipe.set.clone(),
+        out: dir.to_path_buf(),
+        until: until.or(recipe.until),
+        quiet,
+        overwrite: false,
+    };
+    if !quiet {
+        eprintln!(
+            "{}: resuming from {} (step {}, t = {} s)",
+            case.name,
+            latest.path.display(),
+            latest.value.sim.steps(),
+            latest.value.sim.time()
+        );
+    }
+    drive(&case, &opts, Some((latest.path, latest.value)))
+}
+
+/// Deletes the frames numbered `first` and later (written after the
+/// checkpoint a run resumes from; it writes them again).
+fn remove_frames_from(dir: &Path, first: usize) {
+    let later = |name: &str| {
+        let number = name
+            .strip_prefix("frame_")
+            .or_else(|| name.strip_prefix("speed_"))
+            .and_then(|rest| rest.split('.').next())
+            .and_then(|n| n.parse::<usize>().ok());
+        number.is_some_and(|n| n >= first) || name == "failed_step.vtu"
+    };
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        if entry.file_name().to_str().is_some_and(later) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+fn drive(
+    case: &Case,
+    opts: &RunOptions,
+    resume: Option<(PathBuf, SavedRun)>,
+) -> Result<(), RunError> {
     let started = Instant::now();
     FrameWriter::check(&case.output.format)?;
     let built = scene::build(case, &opts.case_file).map_err(RunError::Input)?;
@@ -353,25 +534,8 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     let mut sim = built
         .into_simulation()
         .map_err(|e| RunError::Input(e.to_string()))?;
-    prepare_output_dir(&opts.out, opts.overwrite)?;
-    let energy_initial = sim.kinetic_energy() + sim.potential_energy();
-    let budget_initial = sim.energy_budget();
-    let mut max_rho = dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho[i]);
     let frames_dir = opts.out.join("frames");
     let end = opts.until.unwrap_or(case.run.end_time_s);
-    let max_steps = case.run.max_steps.unwrap_or(u64::MAX);
-    tracing::info!(
-        case = %case.name, fluid = fluid_particles, boundary = boundary_particles,
-        h = sim.params().h, c_s = sim.params().eos.sound_speed, end_time_s = end, "starting run"
-    );
-
-    if case.output.boundary {
-        frames::write_boundary_vtu(
-            &frames_dir.join("boundary.vtu"),
-            &on_map(&sim.boundary().pos, &offset),
-            &sim.boundary().rho,
-        )?;
-    }
     let mut probes = crate::probes::build(case, spacing, sim.params().h, &offset);
     let mut front = case.front.as_ref().map(|p| {
         FrontTracker::new(
@@ -381,23 +545,91 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             p.interval_s,
         )
     });
-    let progress = if opts.quiet {
+    let checkpoint_dir = opts.out.join("checkpoints");
+    let checkpoint_interval = case.checkpoint.as_ref().map(|c| c.interval_s);
+    let recipe = Recipe {
+        dambreak_version: env!("CARGO_PKG_VERSION").into(),
+        case_file: std::path::absolute(&opts.case_file).unwrap_or(opts.case_file.clone()),
+        case_text: opts.case_text.clone(),
+        set: opts.set.clone(),
+        until: opts.until,
+    };
+    let (mut progress, mut frames_out, resumed_from) = match resume {
+        None => {
+            prepare_output_dir(&opts.out, opts.overwrite)?;
+            let _ = std::fs::remove_dir_all(&checkpoint_dir);
+            let progress = Progress {
+                frame_no: 0,
+                next_frame: 0.0,
+                next_checkpoint: checkpoint_interval.unwrap_or(f64::INFINITY),
+                inside_walls_max: 0,
+                max_rho: dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho[i]),
+                energy_initial: sim.kinetic_energy() + sim.potential_energy(),
+                budget_initial: sim.energy_budget(),
+            };
+            if case.output.boundary {
+                frames::write_boundary_vtu(
+                    &frames_dir.join("boundary.vtu"),
+                    &on_map(&sim.boundary().pos, &offset),
+                    &sim.boundary().rho,
+                )?;
+            }
+            let frames_out = FrameWriter::new(&opts.out, &case.output.format)?;
+            (progress, frames_out, None)
+        }
+        Some((path, saved)) => {
+            let refuse = |what: String| RunError::Input(format!("{}: {what}", path.display()));
+            let resumed_from = ResumedFrom {
+                checkpoint: path.clone(),
+                step: saved.sim.steps(),
+                time_s: saved.sim.time(),
+            };
+            sim.restore(saved.sim).map_err(|e| refuse(e.to_string()))?;
+            if front.is_some() != saved.front.is_some()
+                || probes.is_some() != saved.probes.is_some()
+            {
+                return Err(refuse("its front or probes are not the case's".into()));
+            }
+            front = saved.front;
+            probes = saved.probes;
+            match (flood.as_mut(), saved.flood) {
+                (Some(d), Some(r)) => d.restore(r).map_err(|e| refuse(e.to_string()))?,
+                (None, None) => {}
+                _ => return Err(refuse("its flood diagnostics are not the case's".into())),
+            }
+            std::fs::create_dir_all(&frames_dir)
+                .map_err(|e| RunError::Input(format!("{}: {e}", frames_dir.display())))?;
+            remove_frames_from(&frames_dir, saved.progress.frame_no);
+            let frames_out = FrameWriter::resume(
+                &opts.out,
+                &case.output.format,
+                saved.frames,
+                saved.h5part_steps,
+            )?;
+            (saved.progress, frames_out, Some(resumed_from))
+        }
+    };
+    let interactions_before = sim.interactions();
+    let max_steps = case.run.max_steps.unwrap_or(u64::MAX);
+    tracing::info!(
+        case = %case.name, fluid = fluid_particles, boundary = boundary_particles,
+        h = sim.params().h, c_s = sim.params().eos.sound_speed, end_time_s = end, "starting run"
+    );
+
+    let bar = if opts.quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(1000)
     };
-    progress.set_style(
+    bar.set_style(
         ProgressStyle::with_template("{spinner} {elapsed_precise} [{bar:30}] {msg} ETA {eta}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
 
-    let mut frames_out = FrameWriter::new(&opts.out, &case.output.format)?;
-    let mut frame_no = 0usize;
-    let mut next_frame = 0.0;
     let mut output_time = std::time::Duration::ZERO;
-    let mut inside_walls_max = 0usize;
     let mut particle_steps = 0f64;
+    let mut checkpoint_last = None;
     let mut status = "ok".to_string();
     let mut failure = None;
     let step_clock = Instant::now();
@@ -409,6 +641,30 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
     loop {
         let t = sim.time();
         let stop = stop_requested.load(std::sync::atomic::Ordering::Relaxed);
+        // Before this step boundary's samples and frame: a resumed run takes
+        // them again, as the uninterrupted one does. None at the end (its
+        // last step was cut to `end`, which a longer run does not do).
+        let periodic = t + 1e-12 >= progress.next_checkpoint && t < end;
+        if periodic || stop {
+            let o = Instant::now();
+            while progress.next_checkpoint <= t + 1e-12 {
+                progress.next_checkpoint += checkpoint_interval.unwrap_or(f64::INFINITY);
+            }
+            let saved = CheckpointOut {
+                recipe: &recipe,
+                progress: &progress,
+                sim: sim.state(),
+                front: front.as_ref(),
+                probes: probes.as_ref(),
+                flood: flood.as_ref().map(|d| d.record()),
+                frames: &frames_out.index,
+                h5part_steps: frames_out.h5part_steps(),
+            };
+            let path = checkpoint::write(&checkpoint_dir, sim.steps(), &saved)?;
+            tracing::info!(time_s = t, step = sim.steps(), path = %path.display(), "checkpoint");
+            checkpoint_last = Some(path);
+            output_time += o.elapsed();
+        }
         if let Some(fr) = front.as_mut() {
             fr.sample(t, &sim.fluid().pos);
         }
@@ -435,25 +691,26 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             && flood
                 .as_ref()
                 .is_some_and(|d| d.front_reached_path_end().is_some());
-        if t + 1e-12 >= next_frame || t >= end || front_done || stop {
+        if t + 1e-12 >= progress.next_frame || t >= end || front_done || stop {
             let o = Instant::now();
-            inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
+            progress.inside_walls_max = progress.inside_walls_max.max(sim.particles_in_solid());
             let pressure = sim.fluid_pressure();
             write_frame(
                 &mut frames_out,
-                frame_no,
+                progress.frame_no,
                 t,
                 sim.fluid(),
                 &pressure,
                 &offset,
             )?;
             if let Some(d) = flood.as_ref().filter(|d| d.speed_frames()) {
-                d.write_speed_field(&frames_dir.join(format!("speed_{frame_no:06}.tif")))
+                let name = format!("speed_{:06}.tif", progress.frame_no);
+                d.write_speed_field(&frames_dir.join(name))
                     .map_err(RunError::Diagnostics)?;
             }
-            frame_no += 1;
-            while next_frame <= t + 1e-12 {
-                next_frame += case.output.interval_s;
+            progress.frame_no += 1;
+            while progress.next_frame <= t + 1e-12 {
+                progress.next_frame += case.output.interval_s;
             }
             output_time += o.elapsed();
         }
@@ -481,7 +738,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                 particle_steps += n as f64;
                 // Pressure is monotonic in density (eq. 5): track the densest particle.
                 let rho = &sim.fluid().rho;
-                max_rho = max_rho.max(dambreak_sph::reduce::max_by(rho.len(), |i| rho[i]));
+                progress.max_rho = progress
+                    .max_rho
+                    .max(dambreak_sph::reduce::max_by(rho.len(), |i| rho[i]));
             }
             Err(e) => {
                 tracing::error!("{e}");
@@ -489,7 +748,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
                 let failed = sim.take_failed_state();
                 write_frame(
                     &mut frames_out,
-                    frame_no,
+                    progress.frame_no,
                     sim.time(),
                     sim.fluid(),
                     &sim.fluid_pressure(),
@@ -521,8 +780,8 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         if last_draw.elapsed().as_millis() >= 200 {
             last_draw = Instant::now();
             let rate = particle_steps / step_clock.elapsed().as_secs_f64();
-            progress.set_position((1000.0 * sim.time() / end) as u64);
-            progress.set_message(format!(
+            bar.set_position((1000.0 * sim.time() / end) as u64);
+            bar.set_message(format!(
                 "t = {:.4}/{end} s, step {}, {:.3e} particle-steps/s",
                 sim.time(),
                 sim.steps(),
@@ -530,11 +789,11 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
             ));
         }
     }
-    progress.finish_and_clear();
+    bar.finish_and_clear();
     let step_wall = step_clock.elapsed().as_secs_f64()
         - output_time.as_secs_f64()
         - diagnostics_time.as_secs_f64();
-    inside_walls_max = inside_walls_max.max(sim.particles_in_solid());
+    progress.inside_walls_max = progress.inside_walls_max.max(sim.particles_in_solid());
 
     let o = Instant::now();
     frames_out.finish()?;
@@ -578,8 +837,9 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         step_wall_time_s: step_wall,
         particle_steps_per_s: particle_steps / step_wall,
         interactions: sim.interactions(),
-        interactions_per_s: sim.interactions() as f64 / step_wall,
-        interactions_per_particle_step: sim.interactions() as f64 / particle_steps.max(1.0),
+        interactions_per_s: (sim.interactions() - interactions_before) as f64 / step_wall,
+        interactions_per_particle_step: (sim.interactions() - interactions_before) as f64
+            / particle_steps.max(1.0),
         stage_seconds: StageSeconds::new(&st, diagnostics_time, output_time),
         mass_initial_kg: m0,
         mass_final_kg: m1,
@@ -588,23 +848,24 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         mass_balance_relative_error: (m1 + mout + msink - m0) / m0,
         particles_outflow: sim.particles_outflow(),
         particles_sink: sim.particles_sink(),
-        particles_inside_walls_max: inside_walls_max,
+        particles_inside_walls_max: progress.inside_walls_max,
         max_speed_final_m_s: sim.max_speed(),
-        energy_initial_j: energy_initial,
+        energy_initial_j: progress.energy_initial,
         energy_final_j: sim.kinetic_energy() + sim.potential_energy(),
         kinetic_energy_final_j: sim.kinetic_energy(),
-        energy_elastic_initial_j: budget_initial.elastic_fluid + budget_initial.elastic_boundary,
+        energy_elastic_initial_j: progress.budget_initial.elastic_fluid
+            + progress.budget_initial.elastic_boundary,
         energy_elastic_final_j: budget_final.elastic_fluid + budget_final.elastic_boundary,
         energy_dissipated_j: budget_final.dissipated,
         energy_dissipated_artificial_j: budget_final.dissipated_artificial,
         energy_density_diffusion_j: budget_final.density_diffusion,
         energy_removed_j: budget_final.removed,
-        energy_budget_initial_j: budget_initial.total(),
+        energy_budget_initial_j: progress.budget_initial.total(),
         energy_budget_final_j: budget_final.total(),
-        energy_budget_drift: (budget_final.total() - budget_initial.total())
+        energy_budget_drift: (budget_final.total() - progress.budget_initial.total())
             / (m0 * sim.params().gravity.norm() * drop_height),
-        max_pressure_pa: sim.params().eos.pressure(max_rho),
-        frames: frame_no,
+        max_pressure_pa: sim.params().eos.pressure(progress.max_rho),
+        frames: progress.frame_no,
         front_final_m: front.as_ref().and_then(|f| f.samples.last().map(|s| s.1)),
         probe_maxima: probes.as_ref().map(|p| p.maxima()),
         peak_rss_bytes: peak_rss_bytes(),
@@ -612,6 +873,8 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         terrain: terrain_report,
         diagnostics,
         stopped_by,
+        checkpoint_last,
+        resumed_from,
     };
     let json = serde_json::to_string_pretty(&summary).expect("the summary serialises");
     write_text(&opts.out.join("summary.json"), &(json + "\n"))?;
@@ -645,6 +908,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
         None if interrupted => Err(RunError::Interrupted {
             time: sim.time(),
             step: sim.steps(),
+            out: opts.out.clone(),
         }),
         None => Ok(()),
     }

@@ -24,7 +24,9 @@ pub struct CellWater {
     pub speed: f64,
 }
 
-/// Running maxima and first-arrival times on the map grid.
+/// Running maxima and first-arrival times on the map grid (serialised whole
+/// for checkpoints, the latest sample included: a frame may map it later).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct FloodMaps {
     min_particles: u32,
     arrival_depth: f64,
@@ -41,6 +43,7 @@ pub struct FloodMaps {
     count: Vec<u32>,
     touched: Vec<u32>,
     /// Per-particle scratch: the cells it covers and their weights.
+    #[serde(skip)]
     covered: Vec<(u32, f64)>,
     samples: u64,
 }
@@ -65,6 +68,13 @@ impl FloodMaps {
             covered: Vec::new(),
             samples: 0,
         }
+    }
+
+    /// Whether these maps are of `grid` (a checkpoint's check).
+    pub fn fits(&self, grid: &MapGrid) -> bool {
+        [&self.max_depth, &self.max_speed, &self.arrival]
+            .iter()
+            .all(|v| v.len() == grid.len())
     }
 
     /// Takes one sample of the fluid (positions in the solver frame,

@@ -24,7 +24,7 @@ use dambreak_terrain::polyline::Polyline;
 use nalgebra::Vector3;
 
 /// One front sample.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrontSample {
     pub time_s: f64,
     /// Distance along the path from its start [m].
@@ -40,7 +40,7 @@ pub struct FrontSample {
 
 /// The dam line and a point on its reservoir side: particles on that side
 /// (of the nearest segment, extended) are not the flood.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DamSide {
     pub line: Polyline,
     pub upstream_point: (f64, f64),
@@ -72,7 +72,8 @@ impl DamSide {
     }
 }
 
-/// Tracks the front along a path during a run.
+/// Tracks the front along a path during a run (serialised whole for checkpoints).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct FrontAlongPath {
     vertices: Vec<(f64, f64)>,
     along: Vec<f64>,

@@ -17,7 +17,7 @@ pub struct GaugePoint {
 }
 
 /// What one gauge saw over the run.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaugeSummary {
     pub name: String,
     pub x: f64,
@@ -33,7 +33,7 @@ pub struct GaugeSummary {
 }
 
 /// One row of `gauges.csv`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaugeRow {
     pub time_s: f64,
     pub gauge: usize,
@@ -43,6 +43,8 @@ pub struct GaugeRow {
     pub speed_m_s: f64,
 }
 
+/// Serialised whole for checkpoints (its set-up is small).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Gauges {
     points: Vec<GaugePoint>,
     cells: Vec<Option<usize>>,

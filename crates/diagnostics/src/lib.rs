@@ -58,6 +58,9 @@ pub enum DiagnosticsError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// A checkpoint's record does not fit these diagnostics.
+    #[error("cannot continue the diagnostics: {0}")]
+    Restore(String),
 }
 
 /// The fluid as the diagnostics see it at one time.
@@ -156,6 +159,7 @@ impl DiagnosticsConfig {
 }
 
 /// A map-view snapshot: (x, y, speed) of every particle at `time`.
+#[derive(serde::Serialize, serde::Deserialize)]
 struct Snapshot {
     time: f64,
     points: Vec<(f64, f64, f64)>,
@@ -203,6 +207,15 @@ pub struct MapGridSummary {
 pub struct Diagnostics {
     cfg: DiagnosticsConfig,
     grid: MapGrid,
+    record: Record,
+    cost: Duration,
+}
+
+/// What the diagnostics have recorded so far: the part of [`Diagnostics`]
+/// that is not rebuilt from the case, saved in checkpoints
+/// ([`Diagnostics::record`], [`Diagnostics::restore`]).
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct Record {
     maps: FloodMaps,
     front: Option<FrontAlongPath>,
     gauges: Gauges,
@@ -210,7 +223,6 @@ pub struct Diagnostics {
     next_snapshot: usize,
     next_sample: f64,
     reached_end: Option<f64>,
-    cost: Duration,
 }
 
 impl Diagnostics {
@@ -236,15 +248,34 @@ impl Diagnostics {
         Self {
             cfg,
             grid,
-            maps,
-            front,
-            gauges,
-            snapshots: Vec::new(),
-            next_snapshot: 0,
-            next_sample: 0.0,
-            reached_end: None,
+            record: Record {
+                maps,
+                front,
+                gauges,
+                snapshots: Vec::new(),
+                next_snapshot: 0,
+                next_sample: 0.0,
+                reached_end: None,
+            },
             cost: Duration::ZERO,
         }
+    }
+
+    /// What has been recorded so far, to checkpoint.
+    pub fn record(&self) -> &Record {
+        &self.record
+    }
+
+    /// Continues from `record`, saved from diagnostics of the same case.
+    /// Refuses one whose map grid differs.
+    pub fn restore(&mut self, record: Record) -> Result<(), DiagnosticsError> {
+        if !record.maps.fits(&self.grid) {
+            return Err(DiagnosticsError::Restore(
+                "the saved flood maps are not of this map grid".into(),
+            ));
+        }
+        self.record = record;
+        Ok(())
     }
 
     pub fn grid(&self) -> &MapGrid {
@@ -255,37 +286,44 @@ impl Diagnostics {
         self.cfg.front.as_ref().map(|f| &f.path)
     }
     pub fn gauges(&self) -> &Gauges {
-        &self.gauges
+        &self.record.gauges
     }
     /// When the front first reached the end of its path (e.g. left the DEM).
     pub fn front_reached_path_end(&self) -> Option<f64> {
-        self.reached_end
+        self.record.reached_end
     }
 
     /// Samples the fluid. Call it after every step; it does only what is due.
     pub fn sample(&mut self, fluid: &FluidSample<'_>) {
         let started = Instant::now();
         let (time, pos, vel, offset) = (fluid.time, fluid.pos, fluid.vel, &fluid.offset);
-        if time + 1e-12 >= self.next_sample {
+        if time + 1e-12 >= self.record.next_sample {
             let dt = self.cfg.sample_interval_s;
             if dt > 0.0 {
-                self.next_sample += dt * ((time - self.next_sample) / dt + 1.0).floor().max(1.0);
+                self.record.next_sample += dt
+                    * ((time - self.record.next_sample) / dt + 1.0)
+                        .floor()
+                        .max(1.0);
             }
-            self.maps.sample(&self.grid, fluid);
-            self.gauges.sample(&self.grid, &self.maps, time);
+            self.record.maps.sample(&self.grid, fluid);
+            self.record
+                .gauges
+                .sample(&self.grid, &self.record.maps, time);
         }
-        if let Some(f) = self.front.as_mut() {
+        if let Some(f) = self.record.front.as_mut() {
             if let Some(s) = f.sample(&self.grid, fluid) {
-                if self.reached_end.is_none() && s.along_path_m >= f.length() - self.cfg.spacing {
-                    self.reached_end = Some(time);
+                if self.record.reached_end.is_none()
+                    && s.along_path_m >= f.length() - self.cfg.spacing
+                {
+                    self.record.reached_end = Some(time);
                 }
             }
         }
-        while let Some(&t) = self.cfg.snapshot_times_s.get(self.next_snapshot) {
+        while let Some(&t) = self.cfg.snapshot_times_s.get(self.record.next_snapshot) {
             if time + 1e-9 < t {
                 break;
             }
-            self.snapshots.push(Snapshot {
+            self.record.snapshots.push(Snapshot {
                 time,
                 points: pos
                     .iter()
@@ -293,7 +331,7 @@ impl Diagnostics {
                     .map(|(p, v)| (p.x + offset.x, p.y + offset.y, v.norm()))
                     .collect(),
             });
-            self.next_snapshot += 1;
+            self.record.next_snapshot += 1;
         }
         self.cost += started.elapsed();
     }
@@ -302,7 +340,7 @@ impl Diagnostics {
     pub fn write_speed_field(&self, path: &Path) -> Result<(), DiagnosticsError> {
         Ok(self
             .grid
-            .write_geotiff(path, &self.maps.current_speed(&self.grid))?)
+            .write_geotiff(path, &self.record.maps.current_speed(&self.grid))?)
     }
     pub fn speed_frames(&self) -> bool {
         self.cfg.speed_frames
@@ -310,7 +348,7 @@ impl Diagnostics {
 
     /// The comparison with the observations so far.
     pub fn comparison(&self) -> Comparison {
-        comparison::compare(&self.cfg.observations, self.gauges.summaries())
+        comparison::compare(&self.cfg.observations, self.record.gauges.summaries())
     }
 
     /// Writes every output under `out` and returns the summary.
@@ -327,7 +365,7 @@ impl Diagnostics {
         let dem = self.grid.dem();
         let shade = plot::hillshade(dem.values(), dem.cols(), dem.rows(), dem.cell_size().0);
         files.extend(self.write_maps(&maps_dir, &shade)?);
-        if let Some(f) = &self.front {
+        if let Some(f) = &self.record.front {
             files.push(write_text(&out.join("front.csv"), &f.csv())?);
             let along: Vec<(f64, f64)> = f
                 .samples
@@ -368,11 +406,14 @@ impl Diagnostics {
             files.push(p);
         }
         let comparison = self.comparison();
-        if !self.gauges.points().is_empty() {
-            files.push(write_text(&out.join("gauges.csv"), &self.gauges.csv())?);
+        if !self.record.gauges.points().is_empty() {
+            files.push(write_text(
+                &out.join("gauges.csv"),
+                &self.record.gauges.csv(),
+            )?);
             files.push(write_text(
                 &out.join("gauges_summary.csv"),
-                &self.gauges.summary_csv(),
+                &self.record.gauges.summary_csv(),
             )?);
             files.push(self.plot_gauges(&plots_dir)?);
         }
@@ -381,7 +422,7 @@ impl Diagnostics {
             files.push(self.plot_levels(&plots_dir, &comparison)?);
         }
         files.extend(self.write_snapshots(&plots_dir, &shade)?);
-        let front = self.front.as_ref().map(|f| {
+        let front = self.record.front.as_ref().map(|f| {
             let pts: Vec<((f64, f64), f64)> = f.vertices().collect();
             let last = f.samples.last();
             // The speed over >= 10-sample windows: d(along)/dt of single
@@ -400,7 +441,7 @@ impl Diagnostics {
                 final_along_path_m: last.map(|s| s.along_path_m),
                 final_horizontal_m: last.map(|s| s.horizontal_m),
                 max_speed_m_s: max_speed,
-                reached_path_end_s: self.reached_end,
+                reached_path_end_s: self.record.reached_end,
             }
         });
         Ok(DiagnosticsSummary {
@@ -410,10 +451,11 @@ impl Diagnostics {
                 cell_m: dem.cell_size(),
                 particle_radius_m: self.grid.radius,
             },
-            maps: self.maps.extent(&self.grid),
+            maps: self.record.maps.extent(&self.grid),
             front,
-            gauges: self.gauges.summaries().to_vec(),
+            gauges: self.record.gauges.summaries().to_vec(),
             gauges_off_grid: self
+                .record
                 .gauges
                 .off_grid()
                 .iter()
@@ -445,19 +487,19 @@ impl Diagnostics {
         let maps: [(&str, Vec<f64>, &str, &str); 3] = [
             (
                 "max_depth",
-                self.maps.max_depth(),
+                self.record.maps.max_depth(),
                 "Maximum water depth",
                 "depth [m]",
             ),
             (
                 "max_speed",
-                self.maps.max_speed(),
+                self.record.maps.max_speed(),
                 "Maximum speed",
                 "speed [m/s]",
             ),
             (
                 "arrival_time",
-                self.maps.arrival_time(),
+                self.record.maps.arrival_time(),
                 "Time of first arrival",
                 "time after the failure [s]",
             ),
@@ -475,12 +517,13 @@ impl Diagnostics {
 
     fn write_snapshots(&self, dir: &Path, shade: &[f64]) -> Result<Vec<PathBuf>, DiagnosticsError> {
         let top = self
+            .record
             .snapshots
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.2))
             .fold(0.0f64, f64::max);
         let mut files = Vec::new();
-        for s in &self.snapshots {
+        for s in &self.record.snapshots {
             let p = dir.join(format!("speed_t{:05.0}s.png", s.time));
             plot::scatter_map(
                 &p,
@@ -496,11 +539,11 @@ impl Diagnostics {
     }
 
     fn plot_gauges(&self, dir: &Path) -> Result<PathBuf, DiagnosticsError> {
-        let series: Vec<(String, Vec<(f64, f64)>)> = (0..self.gauges.points().len())
+        let series: Vec<(String, Vec<(f64, f64)>)> = (0..self.record.gauges.points().len())
             .map(|g| {
                 (
-                    self.gauges.points()[g].name.clone(),
-                    self.gauges.level_series(g),
+                    self.record.gauges.points()[g].name.clone(),
+                    self.record.gauges.level_series(g),
                 )
             })
             .filter(|(_, s)| !s.is_empty())

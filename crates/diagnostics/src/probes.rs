@@ -19,7 +19,7 @@ use std::fmt::Write as _;
 pub const DRY_FRACTION: f64 = 0.1;
 
 /// What a probe measures.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ProbeKind {
     /// Pressure [Pa].
     Pressure,
@@ -28,7 +28,7 @@ pub enum ProbeKind {
 }
 
 /// One probe.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Probe {
     pub name: String,
     pub kind: ProbeKind,
@@ -43,7 +43,8 @@ pub struct FluidState<'a> {
     pub volume: &'a [f64],
 }
 
-/// Probes and the series they have recorded.
+/// Probes and the series they have recorded (serialised whole for checkpoints).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Probes {
     probes: Vec<Probe>,
     interval: f64,

@@ -48,6 +48,21 @@ pub struct Case {
     /// (optional; written to `probes.csv`).
     #[serde(default)]
     pub probes: Option<Probes>,
+    /// Periodic checkpoints in `<out>/checkpoints/`, for `dambreak resume`
+    /// (optional; SIGINT and SIGTERM write one in any case).
+    #[serde(default)]
+    pub checkpoint: Option<Checkpoint>,
+}
+
+/// When to checkpoint. The interval is in simulated time, so checkpoints fall
+/// at the same steps in every run of a case (a wall-clock interval would not),
+/// and a checkpoint never changes the run: it is taken at the first step
+/// boundary at or after each multiple of `interval_s`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoint {
+    /// Simulated time between checkpoints [s].
+    pub interval_s: f64,
 }
 
 /// Point probes sampled during the run, like a laboratory's sensors.
@@ -717,6 +732,9 @@ impl Case {
         }
         positive("run.end_time_s", self.run.end_time_s)?;
         positive("output.interval_s", self.output.interval_s)?;
+        if let Some(c) = &self.checkpoint {
+            positive("checkpoint.interval_s", c.interval_s)?;
+        }
         if let Some(fp) = &self.front {
             positive("front.interval_s", fp.interval_s)?;
             if let Some(b) = fp.bin_m {

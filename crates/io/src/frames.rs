@@ -152,7 +152,7 @@ pub fn write_csv(path: &Path, f: &Frame) -> Result<(), OutputError> {
 }
 
 /// `frames/index.csv`: one row per written file, rewritten atomically after each frame.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct FrameIndex {
     rows: Vec<(usize, f64, String)>,
 }

@@ -32,6 +32,8 @@
 //! a run that dies leaves a `.tmp` that reads back up to its last whole step.
 
 use crate::frames::Frame;
+/// The HDF5 bindings this module writes with, for readers of its files.
+pub use hdf5;
 use hdf5::plist::CharEncoding;
 use hdf5::types::VarLenUnicode;
 use std::path::{Path, PathBuf};
@@ -134,6 +136,58 @@ impl H5PartWriter {
         })();
         header.map_err(|e| writer.hdf5_error("cannot write the root attributes", e))?;
         Ok(writer)
+    }
+
+    /// Reopens the file of an interrupted run (`<path>.tmp`, or `path` if that
+    /// run had finished) to continue after its first `steps` steps: later steps
+    /// (written after the checkpoint being resumed) are removed, so the steps
+    /// stay 0..n and the resumed run writes the same ones again.
+    pub fn reopen(path: &Path, steps: usize) -> Result<Self, H5PartError> {
+        let tmp = tmp_path(path);
+        if !tmp.exists() && path.exists() {
+            std::fs::rename(path, &tmp).map_err(|source| H5PartError::Io {
+                path: path.into(),
+                source,
+            })?;
+        }
+        let file = hdf5::File::open_rw(&tmp).map_err(|e| H5PartError::Hdf5 {
+            path: tmp.clone(),
+            what: "cannot reopen the file to continue it".into(),
+            message: e.to_string(),
+        })?;
+        let writer = Self {
+            file: Some(file),
+            path: path.into(),
+            tmp,
+            steps,
+            scratch: Vec::new(),
+        };
+        let f = writer.file();
+        let trimmed = (|| -> hdf5::Result<usize> {
+            let mut have = 0;
+            for name in f.member_names()? {
+                match name
+                    .strip_prefix("Step#")
+                    .and_then(|k| k.parse::<usize>().ok())
+                {
+                    Some(k) if k >= steps => f.unlink(&name)?,
+                    Some(_) => have += 1,
+                    None => {}
+                }
+            }
+            f.attr("NumSteps")?.write_scalar(&(steps as i64))?;
+            f.flush()?;
+            Ok(have)
+        })();
+        match trimmed {
+            Ok(have) if have == steps => Ok(writer),
+            Ok(have) => Err(H5PartError::Hdf5 {
+                path: writer.tmp.clone(),
+                what: "cannot continue the file".into(),
+                message: format!("it holds {have} of the {steps} steps the checkpoint expects"),
+            }),
+            Err(e) => Err(writer.hdf5_error("cannot trim the steps after the checkpoint", e)),
+        }
     }
 
     /// The file while it is open.

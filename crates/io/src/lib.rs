@@ -4,6 +4,7 @@
 //! - [`overrides`]: `--set path=value` on any case field;
 //! - [`frames`]: particle frames as VTK XML `.vtu` (ParaView) and CSV, and `frames/index.csv`;
 //! - [`atomic`]: every file is written to a temporary name and renamed;
+//! - [`checkpoint`]: checkpoint files (exact binary state, CRC-checked, the newest two kept);
 //! - [`reference`]: the reference data bundle and its curves;
 //! - [`ritter`]: Ritter's dam break and how a run is compared with it.
 //!
@@ -15,6 +16,7 @@
 
 pub mod atomic;
 pub mod case;
+pub mod checkpoint;
 pub mod frames;
 #[cfg(feature = "hdf5")]
 pub mod h5part;

@@ -58,5 +58,5 @@ pub use kernel::KernelKind;
 pub use momentum::CLEARY_XI_3D;
 pub use params::{SchemeParams, TimeStepFactors};
 pub use particles::{BoundaryParticles, FluidParticles, Vec3};
-pub use simulation::{Simulation, StageTimes, StepReport};
+pub use simulation::{EnergyBudget, Simulation, SimulationState, StageTimes, StepReport};
 pub use time_step::Limiter;

@@ -9,7 +9,7 @@ pub type Vec3 = Vector3<f64>;
 
 /// Moving fluid particles. Every array has the same length; `id` is stable
 /// across the cell sorting that reorders the others each step.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct FluidParticles {
     pub id: Vec<u64>,
     pub pos: Vec<Vec3>,

@@ -33,6 +33,9 @@ use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod restart;
+pub use restart::SimulationState;
+
 /// Wall time spent in each stage since the start of the run.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct StageTimes {
@@ -74,7 +77,7 @@ pub struct StepReport {
 /// The energy a run has turned into something other than kinetic, potential
 /// or elastic energy, integrated over its steps (trapezoidal rule over the rate
 /// evaluations) [J]. See [`Simulation::energy_budget`].
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct EnergyLedger {
     /// -integral of sum m v . a_viscous dt (physical + artificial viscosity).
     dissipated: f64,
@@ -96,7 +99,7 @@ struct EnergyLedger {
 /// The energy of the fluid and the walls at one instant [J]; `total` is
 /// constant for the exact equations without density diffusion, and what it
 /// does change by is the budget's drift (see [`Simulation::energy_budget`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EnergyBudget {
     /// sum m v^2 / 2 of the fluid.
     pub kinetic: f64,
@@ -225,7 +228,7 @@ fn pair_sets<'a, K: SmoothingKernel>(
 /// boundary densities a step changes are few (the active boundary), so they
 /// are kept as an undo log in the simulation rather than copied whole.
 #[derive(Clone, Debug)]
-struct Checkpoint {
+struct StepBackup {
     fluid: FluidParticles,
     acc: Vec<Vec3>,
     drho: Vec<f64>,
@@ -343,7 +346,7 @@ impl Simulation {
     /// Advances one step, no further than `t_end`.
     pub fn step(&mut self, t_end: f64) -> Result<StepReport, SphError> {
         self.boundary_undo.clear();
-        let backup = Checkpoint {
+        let backup = StepBackup {
             fluid: self.fluid.clone(),
             acc: self.rates.acc.clone(),
             drho: self.rates.drho.clone(),

@@ -4,7 +4,7 @@
 use crate::error::TerrainError;
 
 /// A polyline of at least two vertices, (x, y) in DEM coordinates.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Polyline {
     points: Vec<(f64, f64)>,
 }
