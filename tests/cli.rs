@@ -465,3 +465,75 @@ fn a_signal_stops_the_run_with_its_outputs_and_summary() {
         assert!(s["mass_balance_relative_error"].as_f64().unwrap().abs() < 1e-12);
     }
 }
+
+/// A run that would need more memory than there is is refused before the
+/// solver allocates (and before anything is written), with its estimate;
+/// `--force` runs it anyway.
+#[test]
+fn a_case_too_big_for_the_memory_is_refused_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), SMALL);
+    let out = dir.path().join("o");
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dambreak"))
+            .args(["run", case.to_str().unwrap(), "--out"])
+            .arg(&out)
+            .args(["--quiet", "--until", "0.01"])
+            .args(extra)
+            .env("DAMBREAK_MEMORY_LIMIT_BYTES", "1e6")
+            .output()
+            .unwrap()
+    };
+    let o = run(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the run needs about"), "{err}");
+    assert!(err.contains("DAMBREAK_MEMORY_LIMIT_BYTES"), "{err}");
+    assert!(err.contains("--force"), "{err}");
+    assert!(!out.exists(), "a refused run wrote {}", out.display());
+    let o = run(&["--force"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(common::summary(&out)["status"], "ok");
+    // `check` does not build it either; with room, it reports the memory.
+    let check = |limit: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dambreak"))
+            .args(["check", case.to_str().unwrap()])
+            .env("DAMBREAK_MEMORY_LIMIT_BYTES", limit)
+            .output()
+            .unwrap()
+    };
+    let o = check("1e6");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the run needs about"), "{err}");
+    let report: serde_json::Value = serde_json::from_slice(&check("1e12").stdout).unwrap();
+    assert_eq!(report["memory_available_bytes"], 1_000_000_000_000u64);
+    assert!(report["memory_estimate_bytes"].as_f64().unwrap() > 1e6);
+}
+
+/// A full disk (here /dev/full behind the summary's temporary name) fails the
+/// run with exit 1, naming the file and the system's reason, and leaves no
+/// half-written summary; an output directory that cannot be created is bad
+/// input (exit 2). (A read-only directory is no test as root, which CI is.)
+#[test]
+fn a_full_disk_or_an_unwritable_output_directory_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), SMALL);
+    let out = dir.path().join("o");
+    std::fs::create_dir(&out).unwrap();
+    std::os::unix::fs::symlink("/dev/full", out.join("summary.json.tmp")).unwrap();
+    let (code, err) = run_into(&case, &out, &["--quiet", "--until", "0.01"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("summary.json.tmp"), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!out.join("summary.json").exists());
+    assert!(
+        !out.join("summary.json.tmp").exists(),
+        "the temporary was left"
+    );
+
+    let (code, err) = run_into(&case, Path::new("/proc/self/dambreak-out"), &["--quiet"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("/proc/self/dambreak-out"), "{err}");
+    assert!(err.contains("cannot create the output directory"), "{err}");
+}

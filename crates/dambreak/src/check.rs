@@ -8,14 +8,6 @@ use dambreak_sph::time_step::stable_dt;
 use serde::Serialize;
 use std::path::Path;
 
-/// Solver memory per particle [bytes], from the arrays `Simulation` holds
-/// (state, predicted state, rates, the step's backup, the neighbour grid),
-/// added to what building the scene took. Fitted to the peak resident set of
-/// runs on the reference machine: `cases/valley.ron` 51 MB (20 MB built
-/// scene, 3,532 fluid + 110,072 boundary particles; estimate +12 %) and
-/// `cases/malpasset.ron` 300 MB (99 MB, 1,573 + 573,101; estimate -6 %).
-pub const BYTES_PER_FLUID_PARTICLE: f64 = 480.0;
-pub const BYTES_PER_BOUNDARY_PARTICLE: f64 = 320.0;
 /// Measured per thread on the 2-core reference machine (release build):
 /// fluid particle-steps per second, and boundary particles per second of the
 /// per-step boundary work (cases/valley.ron: 8.6 ms per step with 3,532
@@ -51,6 +43,9 @@ struct Check {
     steps_estimate: f64,
     /// Peak resident set of building the scene plus the solver's arrays.
     memory_estimate_bytes: f64,
+    /// What this process may have (see `dambreak::memory::available_bytes`);
+    /// `run` refuses an estimate above it unless `--force`.
+    memory_available_bytes: Option<u64>,
     /// From the measured throughput of the reference machine (2 cores).
     run_time_estimate_s: f64,
     threads: usize,
@@ -72,6 +67,10 @@ struct DiagnosticsPlan {
 }
 
 pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
+    // A tank too big for the memory is not built here either.
+    if let Some((fluid, boundary)) = scene::counts_before_build(case)? {
+        crate::memory::check_fits(fluid, boundary, false)?;
+    }
     let built = scene::build(case, case_file)?;
     let diagnostics = crate::flood::build(case, built.ground.as_ref(), built.spacing, case_file)?
         .map(|(d, _)| {
@@ -108,6 +107,24 @@ pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
         (nf / FLUID_STEPS_PER_S_PER_THREAD + nb / BOUNDARY_STEPS_PER_S_PER_THREAD) / threads;
     let t = built.terrain.as_ref();
     let (o, d) = (built.offset, built.domain);
+    let memory = crate::memory::estimate_bytes(
+        built.fluid.len(),
+        built.boundary.len(),
+        crate::run::peak_rss_bytes().unwrap_or(0),
+    );
+    let available = crate::memory::available_bytes()?;
+    let mut warnings = built
+        .terrain
+        .as_ref()
+        .map(|t| t.warnings())
+        .unwrap_or_default();
+    if let Some((have, source)) = available.filter(|a| memory > a.0 as f64) {
+        warnings.push(format!(
+            "the run needs about {:.2} GB, more than the {:.2} GB available ({source}): `run` will refuse it unless --force",
+            memory / 1e9,
+            have as f64 / 1e9
+        ));
+    }
     let report = Check {
         case: case.name.clone(),
         fluid_particles: built.fluid.len(),
@@ -127,16 +144,11 @@ pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
         dt_estimate_s: dt,
         end_time_s: case.run.end_time_s,
         steps_estimate: steps,
-        memory_estimate_bytes: crate::run::peak_rss_bytes().unwrap_or(0) as f64
-            + nf * BYTES_PER_FLUID_PARTICLE
-            + nb * BYTES_PER_BOUNDARY_PARTICLE,
+        memory_estimate_bytes: memory,
+        memory_available_bytes: available.map(|a| a.0),
         run_time_estimate_s: steps * per_step,
         threads: threads as usize,
-        warnings: built
-            .terrain
-            .as_ref()
-            .map(|t| t.warnings())
-            .unwrap_or_default(),
+        warnings,
         terrain: built.terrain.clone(),
         diagnostics,
     };

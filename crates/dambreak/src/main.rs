@@ -5,6 +5,7 @@ mod bench;
 mod check;
 mod flood;
 mod front;
+mod memory;
 mod probes;
 mod run;
 mod scene;
@@ -51,6 +52,9 @@ enum Command {
         /// Replace the outputs of an earlier run in the output directory.
         #[arg(long)]
         overwrite: bool,
+        /// Run even if the memory estimate exceeds what the machine has.
+        #[arg(long)]
+        force: bool,
     },
     /// Continue a run from the newest checkpoint in its output directory
     /// (bit-identical to the run that was not stopped).
@@ -66,6 +70,9 @@ enum Command {
         /// No progress bar or final report.
         #[arg(long)]
         quiet: bool,
+        /// Run even if the memory estimate exceeds what the machine has.
+        #[arg(long)]
+        force: bool,
     },
     /// Load a case and print what it would run (particles, volumes, dt,
     /// memory and time estimates) as JSON, without running it.
@@ -193,6 +200,7 @@ fn main() -> ExitCode {
             set,
             quiet,
             overwrite,
+            force,
         } => {
             if let Err(code) = set_threads(threads).and_then(|_| check_until(until)) {
                 return code;
@@ -210,6 +218,7 @@ fn main() -> ExitCode {
                 until,
                 quiet,
                 overwrite,
+                force,
             };
             run_exit(run::run(&parsed, &opts), &case)
         }
@@ -218,11 +227,12 @@ fn main() -> ExitCode {
             until,
             threads,
             quiet,
+            force,
         } => {
             if let Err(code) = set_threads(threads).and_then(|_| check_until(until)) {
                 return code;
             }
-            run_exit(run::resume(&dir, until, quiet), &dir)
+            run_exit(run::resume(&dir, until, quiet, force), &dir)
         }
         Command::Check { case, set } => {
             let parsed = match load_case(&case, &set) {

@@ -28,6 +28,8 @@ pub struct RunOptions {
     pub until: Option<f64>,
     pub quiet: bool,
     pub overwrite: bool,
+    /// Run even if the memory estimate exceeds what the machine has.
+    pub force: bool,
 }
 
 /// Why a run did not finish normally.
@@ -447,7 +449,7 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<(), RunError> {
 /// Continues the run in `dir` from its newest whole checkpoint, to `until`
 /// (default: where that run was going). The frames, front, probes and maps
 /// are bit for bit those of the uninterrupted run.
-pub fn resume(dir: &Path, until: Option<f64>, quiet: bool) -> Result<(), RunError> {
+pub fn resume(dir: &Path, until: Option<f64>, quiet: bool, force: bool) -> Result<(), RunError> {
     let latest = checkpoint::read_latest::<SavedRun>(&dir.join("checkpoints"))?;
     for e in &latest.skipped {
         tracing::warn!("{e}; using an older checkpoint");
@@ -473,6 +475,7 @@ pub fn resume(dir: &Path, until: Option<f64>, quiet: bool) -> Result<(), RunErro
         until: until.or(recipe.until),
         quiet,
         overwrite: false,
+        force,
     };
     if !quiet {
         eprintln!(
@@ -511,7 +514,16 @@ fn drive(
 ) -> Result<(), RunError> {
     let started = Instant::now();
     FrameWriter::check(&case.output.format)?;
+    // Refused before anything is allocated where the counts are known up
+    // front (tanks), else once the scene is built, before the solver's arrays.
+    let fits = |(fluid, boundary)| {
+        crate::memory::check_fits(fluid, boundary, opts.force).map_err(RunError::Input)
+    };
+    if let Some(counts) = scene::counts_before_build(case).map_err(RunError::Input)? {
+        fits(counts)?;
+    }
     let built = scene::build(case, &opts.case_file).map_err(RunError::Input)?;
+    fits((built.fluid.len(), built.boundary.len()))?;
     let (spacing, drop_height, front_origin, offset) = (
         built.spacing,
         built.drop_height,

@@ -111,9 +111,46 @@ pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
     }
 }
 
+/// The lattice fitted to [lo, hi] (validated: within setup::MAX_STRETCH of dx).
+fn fitted(lo: Vec3, hi: Vec3, dx: f64, what: &str) -> Result<setup::FittedLattice, String> {
+    setup::FittedLattice::new(lo, hi, dx)
+        .ok_or_else(|| format!("{what} {lo:?}..{hi:?} does not fit the {dx} m spacing"))
+}
+
+/// Boundary layers of a tank: the case's, or enough for the kernel's support.
+fn tank_layers(case: &Case, tank: &Tank) -> usize {
+    let dx = tank.spacing_m;
+    tank.boundary_layers
+        .unwrap_or_else(|| setup::layers_for_support(2.0 * case.scheme.h_over_dx * dx, dx))
+}
+
+/// (fluid, boundary) particles a scene will have, counted without building it
+/// (tank scenes; a terrain scene's counts need its DEM, so `None`).
+pub fn counts_before_build(case: &Case) -> Result<Option<(usize, usize)>, String> {
+    let Scene::Tank(tank) = &case.scene else {
+        return Ok(None);
+    };
+    let dx = tank.spacing_m;
+    let layers = tank_layers(case, tank);
+    let mut fluid = 0;
+    for b in &tank.water {
+        fluid += fitted(v(b.min), v(b.max), dx, "water block")?.count();
+    }
+    let interior = fitted(
+        v(tank.interior_min),
+        v(tank.interior_max),
+        dx,
+        "tank interior",
+    )?;
+    let mut boundary = interior.tank_walls_count(layers);
+    for ob in &tank.obstacles {
+        boundary += fitted(v(ob.min), v(ob.max), dx, "obstacle")?.shell_count(layers);
+    }
+    Ok(Some((fluid, boundary)))
+}
+
 fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     let dx = tank.spacing_m;
-    let h = case.scheme.h_over_dx * dx;
     let gravity = v(case.gravity_m_s2);
     let g = gravity.norm();
     let (inner_min, inner_max) = (v(tank.interior_min), v(tank.interior_max));
@@ -126,12 +163,8 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     let params = scheme_params(case, dx, sound_speed(case, drop_height)?);
     let eos = params.eos;
 
-    // Each block and the tank interior get the lattice that fits them exactly
-    // (validated: within setup::MAX_STRETCH of dx).
-    let fitted = |lo: Vec3, hi: Vec3, what: &str| {
-        setup::FittedLattice::new(lo, hi, dx)
-            .ok_or_else(|| format!("{what} {lo:?}..{hi:?} does not fit the {dx} m spacing"))
-    };
+    // Each block and the tank interior get the lattice that fits them exactly.
+    let fitted = |lo: Vec3, hi: Vec3, what: &str| fitted(lo, hi, dx, what);
     let mut fluid = FluidParticles::default();
     for block in &tank.water {
         let (lo, hi) = (v(block.min), v(block.max));
@@ -144,9 +177,7 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     if let Some(j) = tank.jitter.filter(|j| *j > 0.0) {
         jitter(&mut fluid.pos, j * dx);
     }
-    let layers = tank
-        .boundary_layers
-        .unwrap_or_else(|| setup::layers_for_support(2.0 * h, dx));
+    let layers = tank_layers(case, tank);
     let mut boundary = BoundaryParticles::default();
     let interior = fitted(inner_min, inner_max, "tank interior")?;
     boundary.push_with_volume(
@@ -231,5 +262,32 @@ fn jitter(pos: &mut [Vec3], amplitude: f64) {
     };
     for p in pos {
         *p += Vec3::new(next(), next(), next()) * amplitude;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tank_counts_before_the_build_are_the_built_ones() {
+        let text = r#"Case(
+            name: "t",
+            scene: tank((
+                spacing_m: 0.021,
+                interior_min: (0.0, 0.0, 0.0),
+                interior_max: (0.61, 0.13, 0.3),
+                water: [(min: (0.0, 0.0, 0.0), max: (0.2, 0.13, 0.25)),
+                        (min: (0.4, 0.0, 0.0), max: (0.61, 0.13, 0.08))],
+                obstacles: [(min: (0.3, 0.02, 0.0), max: (0.4, 0.11, 0.1))],
+            )),
+            run: (end_time_s: 0.1),
+        )"#;
+        let case = Case::from_ron(text, Path::new("t.ron")).unwrap();
+        let built = build(&case, Path::new("t.ron")).unwrap();
+        assert_eq!(
+            counts_before_build(&case).unwrap(),
+            Some((built.fluid.len(), built.boundary.len()))
+        );
     }
 }

@@ -80,6 +80,27 @@ impl FittedLattice {
         }
     }
 
+    /// How many points [`points`](Self::points) gives.
+    pub fn count(&self) -> usize {
+        self.cells.iter().product()
+    }
+
+    /// How many points [`tank_walls`](Self::tank_walls) gives, without making them.
+    pub fn tank_walls_count(&self, layers: usize) -> usize {
+        let [nx, ny, nz] = self.cells;
+        (nx + 2 * layers) * (ny + 2 * layers) * (nz + layers) - nx * ny * nz
+    }
+
+    /// How many points [`shell`](Self::shell) gives, without making them.
+    pub fn shell_count(&self, layers: usize) -> usize {
+        let core: usize = self
+            .cells
+            .iter()
+            .map(|n| n.saturating_sub(2 * layers))
+            .product();
+        self.count() - core
+    }
+
     /// The volume one particle stands for.
     pub fn cell_volume(&self) -> f64 {
         self.spacing.x * self.spacing.y * self.spacing.z
@@ -167,6 +188,16 @@ pub fn layers_for_support(support: f64, dx: f64) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn counts_without_points_match_the_points() {
+        let l = FittedLattice::new(Vec3::zeros(), Vec3::new(0.61, 0.1, 0.33), 0.02).unwrap();
+        assert_eq!(l.count(), l.points().len());
+        for layers in [1, 3, 7] {
+            assert_eq!(l.tank_walls_count(layers), l.tank_walls(layers).len());
+            assert_eq!(l.shell_count(layers), l.shell(layers).len());
+        }
+    }
 
     #[test]
     fn tank_walls_surround_the_interior() {
