@@ -207,6 +207,16 @@ fn sigint_writes_a_checkpoint_and_sigkill_loses_at_most_one_interval() {
     let mut child = start_and_wait_for_checkpoints(&case, &kill, 2);
     child.kill().unwrap();
     child.wait().unwrap();
+    // Running it again instead says how to continue it.
+    let o = common::dambreak(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        kill.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("dambreak resume"), "{err}");
     let r = resume(&kill, &[]);
     assert!(r["resumed_from"]["time_s"].as_f64().unwrap() >= 0.05);
     assert_same_run(&full, &kill);
@@ -271,4 +281,27 @@ fn a_resumed_run_continues_its_h5part_file() {
         let ids = |g: &hdf5::Group| g.dataset("id").unwrap().read_raw::<i64>().unwrap();
         assert_eq!(ids(&ga), ids(&gb), "{step}/id");
     }
+}
+
+/// A terrain flood with a sea sink, flood maps, gauges, a front along the
+/// valley and plots: everything it writes is the same after a resume.
+#[test]
+fn a_resumed_terrain_flood_writes_the_same_maps_gauges_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = common::case("valley.ron");
+    let (full, part) = (dir.path().join("full"), dir.path().join("part"));
+    let set = [
+        "--set",
+        "checkpoint.interval_s=0.5",
+        "--set",
+        "output.interval_s=0.5",
+        "--set",
+        "output.format=[csv]",
+    ];
+    common::run_case(&case, &full, &[&set[..], &["--until", "2.0"]].concat());
+    common::run_case(&case, &part, &[&set[..], &["--until", "1.2"]].concat());
+    let r = resume(&part, &["--until", "2.0", "--threads", "1"]);
+    assert!(r["resumed_from"]["time_s"].as_f64().unwrap() >= 1.0);
+    assert!(part.join("maps/max_depth.tif").exists());
+    assert_same_run(&full, &part);
 }

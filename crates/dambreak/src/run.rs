@@ -263,9 +263,18 @@ pub fn peak_rss_bytes() -> Option<u64> {
 fn prepare_output_dir(out: &Path, overwrite: bool) -> Result<(), RunError> {
     let previous = out.join("summary.json").exists() || out.join("frames").exists();
     if previous && !overwrite {
+        let resumable = !checkpoint::list(&out.join("checkpoints")).is_empty();
         return Err(RunError::Input(format!(
-            "{}: holds the output of another run; pass --overwrite to replace it or --out for another directory",
-            out.display()
+            "{}: holds the output of another run; pass --overwrite to replace it{} or --out for another directory",
+            out.display(),
+            if resumable {
+                format!(
+                    ", `dambreak resume {}` to continue it from its checkpoint,",
+                    out.display()
+                )
+            } else {
+                String::new()
+            }
         )));
     }
     if previous {
