@@ -511,10 +511,11 @@ fn a_case_too_big_for_the_memory_is_refused_unless_forced() {
     assert!(report["memory_estimate_bytes"].as_f64().unwrap() > 1e6);
 }
 
-/// A full disk (here /dev/full behind the summary's temporary name) fails the
-/// run with exit 1, naming the file and the system's reason, and leaves no
-/// half-written summary; an output directory that cannot be created is bad
-/// input (exit 2). (A read-only directory is no test as root, which CI is.)
+/// A disk that fills during the run (here /dev/full behind the summary's
+/// temporary name) fails it with exit 1, naming the file and the system's
+/// reason, and leaves no half-written summary; an output directory that is
+/// full already or cannot be created is bad input (exit 2), found before the
+/// run. (A read-only directory is no test as root, which CI is.)
 #[test]
 fn a_full_disk_or_an_unwritable_output_directory_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
@@ -531,6 +532,18 @@ fn a_full_disk_or_an_unwritable_output_directory_is_a_clear_error() {
         !out.join("summary.json.tmp").exists(),
         "the temporary was left"
     );
+
+    // Full before the run starts: bad input, found before the scene is run.
+    let full = dir.path().join("full");
+    std::fs::create_dir(&full).unwrap();
+    std::os::unix::fs::symlink("/dev/full", full.join(".dambreak-write-check")).unwrap();
+    let (code, err) = run_into(&case, &full, &["--quiet", "--until", "0.01"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("cannot write into the output directory"),
+        "{err}"
+    );
+    assert!(err.contains("No space left on device"), "{err}");
 
     let (code, err) = run_into(&case, Path::new("/proc/self/dambreak-out"), &["--quiet"]);
     assert_eq!(code, 2, "{err}");

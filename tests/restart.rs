@@ -163,6 +163,12 @@ fn a_run_resumed_from_its_checkpoint_is_bit_identical_on_any_thread_count() {
 }
 
 #[test]
+// Nothing here that the I/O features change: the default pass runs it, the
+// all-features pass (CI's second) need not run it again.
+#[cfg_attr(
+    all(feature = "gdal", feature = "hdf5"),
+    ignore = "no I/O feature in it, run by the default build's tests"
+)]
 fn sigint_writes_a_checkpoint_and_sigkill_loses_at_most_one_interval() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path());
@@ -286,6 +292,12 @@ fn a_resumed_run_continues_its_h5part_file() {
 /// A terrain flood with a sea sink, flood maps, gauges, a front along the
 /// valley and plots: everything it writes is the same after a resume.
 #[test]
+// Nothing here that the I/O features change: the default pass runs it, the
+// all-features pass (CI's second) need not run it again.
+#[cfg_attr(
+    all(feature = "gdal", feature = "hdf5"),
+    ignore = "no I/O feature in it, run by the default build's tests"
+)]
 fn a_resumed_terrain_flood_writes_the_same_maps_gauges_and_plots() {
     let dir = tempfile::tempdir().unwrap();
     let case = common::case("valley.ron");

@@ -12,7 +12,11 @@ fuzz_target!(|data: &[u8]| {
     let file = Path::new("fuzz.ron");
     if let Ok(case) = Case::from_ron(text, file) {
         let _ = case.validate(file);
-        for set in ["run.end_time_s=0.5", "scene.spacing_m=0.02", "output.format=[csv]"] {
+        for set in [
+            "run.end_time_s=0.5",
+            "scene.spacing_m=0.02",
+            "output.format=[csv]",
+        ] {
             if let Ok(c) = dambreak_io::overrides::apply(&case, &[set.to_string()]) {
                 let _ = c.validate(file);
             }

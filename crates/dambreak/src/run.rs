@@ -311,6 +311,20 @@ fn prepare_output_dir(out: &Path, overwrite: bool) -> Result<(), RunError> {
             "{}: cannot create the output directory: {e}",
             out.display()
         ))
+    })?;
+    // A read-only or full file system is found now, not after hours of run.
+    let probe = out.join(".dambreak-write-check");
+    let written = std::fs::File::create(&probe).and_then(|mut f| {
+        use std::io::Write;
+        f.write_all(&[0u8; 4096])?;
+        f.sync_all()
+    });
+    let _ = std::fs::remove_file(&probe);
+    written.map_err(|e| {
+        RunError::Input(format!(
+            "{}: cannot write into the output directory: {e}",
+            out.display()
+        ))
     })
 }
 
