@@ -463,6 +463,9 @@ fn a_signal_stops_the_run_with_its_outputs_and_summary() {
         // (serde_json's default float parsing may be an ulp off.)
         assert!((last - t).abs() <= 1e-12 * t, "{t}: {index}");
         assert!(s["mass_balance_relative_error"].as_f64().unwrap().abs() < 1e-12);
+        // And a checkpoint of that state, to resume from (tests/restart.rs).
+        let checkpoint = s["checkpoint_last"].as_str().unwrap();
+        assert!(std::path::Path::new(checkpoint).is_file(), "{s}");
     }
 }
 
