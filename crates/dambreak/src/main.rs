@@ -167,17 +167,14 @@ fn run_exit(result: Result<(), run::RunError>, what: &std::path::Path) -> ExitCo
         }
         Err(e) => {
             eprintln!("error: {}: {e}", what.display());
-            let input = matches!(
-                e,
-                RunError::Input(_)
-                    | RunError::Checkpoint(
-                        dambreak_io::checkpoint::CheckpointError::Missing { .. }
-                            | dambreak_io::checkpoint::CheckpointError::Read { .. }
-                            | dambreak_io::checkpoint::CheckpointError::NotACheckpoint { .. }
-                            | dambreak_io::checkpoint::CheckpointError::Version { .. }
-                            | dambreak_io::checkpoint::CheckpointError::Damaged { .. }
-                    )
-            );
+            // Reading a checkpoint to resume is input; failing to write one is not.
+            let input = match &e {
+                RunError::Input(_) => true,
+                RunError::Checkpoint(c) => {
+                    !matches!(c, dambreak_io::checkpoint::CheckpointError::Write(_))
+                }
+                _ => false,
+            };
             ExitCode::from(if input { 2 } else { 1 })
         }
     }

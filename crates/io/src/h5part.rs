@@ -119,13 +119,7 @@ impl H5PartWriter {
             what: "cannot create the file".into(),
             message: e.to_string(),
         })?;
-        let writer = Self {
-            file: Some(file),
-            path: path.into(),
-            tmp,
-            steps: 0,
-            scratch: Vec::new(),
-        };
+        let writer = Self::opened(file, path, tmp, 0);
         let root = writer.file();
         let header = (|| {
             let producer = concat!("dambreak-io ", env!("CARGO_PKG_VERSION"), " (H5Part)");
@@ -155,13 +149,7 @@ impl H5PartWriter {
             what: "cannot reopen the file to continue it".into(),
             message: e.to_string(),
         })?;
-        let writer = Self {
-            file: Some(file),
-            path: path.into(),
-            tmp,
-            steps,
-            scratch: Vec::new(),
-        };
+        let writer = Self::opened(file, path, tmp, steps);
         let f = writer.file();
         let trimmed = (|| -> hdf5::Result<usize> {
             let mut have = 0;
@@ -187,6 +175,17 @@ impl H5PartWriter {
                 message: format!("it holds {have} of the {steps} steps the checkpoint expects"),
             }),
             Err(e) => Err(writer.hdf5_error("cannot trim the steps after the checkpoint", e)),
+        }
+    }
+
+    /// A writer on `file` (open at `tmp`) whose next step is `steps`.
+    fn opened(file: hdf5::File, path: &Path, tmp: PathBuf, steps: usize) -> Self {
+        Self {
+            file: Some(file),
+            path: path.into(),
+            tmp,
+            steps,
+            scratch: Vec::new(),
         }
     }
 

@@ -234,6 +234,13 @@ struct StepBackup {
     drho: Vec<f64>,
     rated_boundary: Vec<u32>,
     drho_rated_boundary: Vec<f64>,
+    totals: Totals,
+}
+
+/// The simulated time and what the run has accumulated: a failed step
+/// restores them as one, and a checkpoint saves them as one.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+struct Totals {
     time: f64,
     mass_outflow: f64,
     particles_outflow: u64,
@@ -255,16 +262,11 @@ pub struct Simulation {
     pred: Predicted,
     /// Power of each fluid particle's pressure and viscous forces at the last evaluation.
     force_power: Vec<ForcePower>,
-    energy: EnergyLedger,
     /// (particle, density before) for every boundary density this step changed.
     boundary_undo: Vec<(u32, f64)>,
-    time: f64,
+    totals: Totals,
     steps: u64,
     mass_initial: f64,
-    mass_outflow: f64,
-    particles_outflow: u64,
-    mass_sink: f64,
-    particles_sink: u64,
     interactions: u64,
     /// Sum over steps of the active boundary's size.
     active_boundary_steps: u64,
@@ -316,15 +318,10 @@ impl Simulation {
             grid,
             pred: Predicted::default(),
             force_power: Vec::new(),
-            energy: EnergyLedger::default(),
             boundary_undo: Vec::new(),
-            time: 0.0,
+            totals: Totals::default(),
             steps: 0,
             mass_initial,
-            mass_outflow: 0.0,
-            particles_outflow: 0,
-            mass_sink: 0.0,
-            particles_sink: 0,
             interactions: 0,
             active_boundary_steps: 0,
             times: StageTimes::default(),
@@ -352,17 +349,12 @@ impl Simulation {
             drho: self.rates.drho.clone(),
             rated_boundary: self.rates.rated_boundary.clone(),
             drho_rated_boundary: self.rates.rated_boundary_values(),
-            time: self.time,
-            mass_outflow: self.mass_outflow,
-            particles_outflow: self.particles_outflow,
-            mass_sink: self.mass_sink,
-            particles_sink: self.particles_sink,
-            energy: self.energy,
+            totals: self.totals,
         };
         let t = Instant::now();
         let (mut dt, mut limiter) = self.time_step();
-        if self.time + dt >= t_end {
-            dt = (t_end - self.time).max(0.0);
+        if self.totals.time + dt >= t_end {
+            dt = (t_end - self.totals.time).max(0.0);
             limiter = Limiter::EndOfRun;
         }
         self.times.diagnostics += t.elapsed();
@@ -376,7 +368,7 @@ impl Simulation {
                 .unwrap_or(0);
             return Err(SphError::Unstable {
                 step: self.steps,
-                time: self.time,
+                time: self.totals.time,
                 particle: self.fluid.id[a],
                 position: self.fluid.pos[a],
                 reason: format!(
@@ -400,14 +392,14 @@ impl Simulation {
         if self.params.boundary == BoundaryModel::Extrapolated {
             self.set_extrapolated_boundary_density();
         }
-        let e = &self.energy;
+        let e = &self.totals.energy;
         let power_before = (e.viscous_power, e.diffusion_power, e.wall_power);
         let interactions = self.evaluate_rates();
 
         let t = Instant::now();
         self.integrate_energy(dt, power_before);
         self.half_kick(dt);
-        self.time += dt;
+        self.totals.time += dt;
         self.steps += 1;
         self.interactions += interactions;
         self.active_boundary_steps += self.grid.active_boundary.len() as u64;
@@ -425,12 +417,7 @@ impl Simulation {
             self.rates.drho = backup.drho;
             self.rates
                 .set_boundary_rates(&backup.rated_boundary, &backup.drho_rated_boundary);
-            self.time = backup.time;
-            self.mass_outflow = backup.mass_outflow;
-            self.particles_outflow = backup.particles_outflow;
-            self.mass_sink = backup.mass_sink;
-            self.particles_sink = backup.particles_sink;
-            self.energy = backup.energy;
+            self.totals = backup.totals;
             self.steps -= 1;
             // The restored fluid is already in cell order: this re-sort is the
             // identity and only rebuilds the grid for it.
@@ -519,16 +506,16 @@ impl Simulation {
             // Summed in index order: deterministic.
             for (i, (f, m)) in fate.iter().zip(&self.fluid.mass).enumerate() {
                 if *f != 0 {
-                    self.energy.removed += self.particle_energy(i);
+                    self.totals.energy.removed += self.particle_energy(i);
                 }
                 match f {
                     1 => {
-                        self.mass_outflow += m;
-                        self.particles_outflow += 1;
+                        self.totals.mass_outflow += m;
+                        self.totals.particles_outflow += 1;
                     }
                     2 => {
-                        self.mass_sink += m;
-                        self.particles_sink += 1;
+                        self.totals.mass_sink += m;
+                        self.totals.particles_sink += 1;
                     }
                     _ => {}
                 }
@@ -688,15 +675,15 @@ impl Simulation {
             let i = active[k] as usize;
             self.boundary.mass[i] * self.pred.p_over_rho2_boundary[i] * boundary_rates[k]
         });
-        self.energy.viscous_power = viscous;
-        self.energy.diffusion_power = fluid + boundary;
-        self.energy.wall_power = boundary;
+        self.totals.energy.viscous_power = viscous;
+        self.totals.energy.diffusion_power = fluid + boundary;
+        self.totals.energy.wall_power = boundary;
     }
 
     /// Adds this step's dissipated, diffused and wall energy (trapezoidal rule
     /// over the powers at the step's start and end) once the rates at its end are in.
     fn integrate_energy(&mut self, dt: f64, (viscous, diffusion, wall): (f64, f64, f64)) {
-        let e = &mut self.energy;
+        let e = &mut self.totals.energy;
         e.dissipated -= 0.5 * dt * (viscous + e.viscous_power);
         e.diffusion -= 0.5 * dt * (diffusion + e.diffusion_power);
         e.wall_intake += 0.5 * dt * (wall + e.wall_power);
@@ -744,7 +731,7 @@ impl Simulation {
                 };
                 Err(SphError::Unstable {
                     step: self.steps,
-                    time: self.time,
+                    time: self.totals.time,
                     particle: f.id[i],
                     position: f.pos[i],
                     reason,
@@ -768,7 +755,7 @@ impl Simulation {
         &self.domain
     }
     pub fn time(&self) -> f64 {
-        self.time
+        self.totals.time
     }
     pub fn steps(&self) -> u64 {
         self.steps
@@ -808,17 +795,17 @@ impl Simulation {
         sum_by(self.fluid.len(), |i| self.fluid.mass[i])
     }
     pub fn mass_outflow(&self) -> f64 {
-        self.mass_outflow
+        self.totals.mass_outflow
     }
     pub fn particles_outflow(&self) -> u64 {
-        self.particles_outflow
+        self.totals.particles_outflow
     }
     /// Mass absorbed by the sink [kg].
     pub fn mass_sink(&self) -> f64 {
-        self.mass_sink
+        self.totals.mass_sink
     }
     pub fn particles_sink(&self) -> u64 {
-        self.particles_sink
+        self.totals.particles_sink
     }
     /// Fluid entering `sink` is removed from now on and counted by
     /// [`Simulation::mass_sink`]; mass initial = now + outflow + sink.
@@ -867,12 +854,12 @@ impl Simulation {
             elastic_fluid: elastic(&f.mass, &f.rho),
             elastic_boundary: match p.boundary {
                 BoundaryModel::Dynamic => elastic(&b.mass, &b.rho),
-                BoundaryModel::Extrapolated => self.energy.wall_intake,
+                BoundaryModel::Extrapolated => self.totals.energy.wall_intake,
             },
-            dissipated: self.energy.dissipated,
-            dissipated_artificial: self.energy.dissipated * artificial_share,
-            density_diffusion: self.energy.diffusion,
-            removed: self.energy.removed,
+            dissipated: self.totals.energy.dissipated,
+            dissipated_artificial: self.totals.energy.dissipated * artificial_share,
+            density_diffusion: self.totals.energy.diffusion,
+            removed: self.totals.energy.removed,
         }
     }
     /// Largest fluid speed [m/s].

@@ -4,7 +4,7 @@
 //! uninterrupted run takes: the fluid is kept in its cell order, so the
 //! neighbour grid rebuilt for it is the one the run had.
 
-use super::{EnergyLedger, Simulation};
+use super::{Simulation, Totals};
 use crate::error::SphError;
 use crate::particles::{FluidParticles, Vec3};
 use serde::{Deserialize, Serialize};
@@ -22,21 +22,16 @@ pub struct SimulationState<'a> {
     drho: Cow<'a, [f64]>,
     rated_boundary: Cow<'a, [u32]>,
     drho_rated_boundary: Vec<f64>,
-    energy: EnergyLedger,
-    time: f64,
+    totals: Totals,
     steps: u64,
     mass_initial: f64,
-    mass_outflow: f64,
-    particles_outflow: u64,
-    mass_sink: f64,
-    particles_sink: u64,
     interactions: u64,
     active_boundary_steps: u64,
 }
 
 impl SimulationState<'_> {
     pub fn time(&self) -> f64 {
-        self.time
+        self.totals.time
     }
     pub fn steps(&self) -> u64 {
         self.steps
@@ -70,14 +65,9 @@ impl Simulation {
             drho: Cow::Borrowed(&self.rates.drho),
             rated_boundary: Cow::Borrowed(&self.rates.rated_boundary),
             drho_rated_boundary: self.rates.rated_boundary_values(),
-            energy: self.energy,
-            time: self.time,
+            totals: self.totals,
             steps: self.steps,
             mass_initial: self.mass_initial,
-            mass_outflow: self.mass_outflow,
-            particles_outflow: self.particles_outflow,
-            mass_sink: self.mass_sink,
-            particles_sink: self.particles_sink,
             interactions: self.interactions,
             active_boundary_steps: self.active_boundary_steps,
         }
@@ -120,14 +110,9 @@ impl Simulation {
         let rated = state.rated_boundary.into_owned();
         self.rates
             .set_boundary_rates(&rated, &state.drho_rated_boundary);
-        self.energy = state.energy;
-        self.time = state.time;
+        self.totals = state.totals;
         self.steps = state.steps;
         self.mass_initial = state.mass_initial;
-        self.mass_outflow = state.mass_outflow;
-        self.particles_outflow = state.particles_outflow;
-        self.mass_sink = state.mass_sink;
-        self.particles_sink = state.particles_sink;
         self.interactions = state.interactions;
         self.active_boundary_steps = state.active_boundary_steps;
         self.failed = None;
