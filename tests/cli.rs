@@ -139,25 +139,29 @@ fn runs_are_bit_identical_and_refuse_to_mix_outputs() {
         let fb = std::fs::read(b.join("frames").join(f)).unwrap();
         assert!(fa == fb, "{f} differs between 1 and 2 threads");
     }
-    // The same with the walls' pressure extrapolated from the fluid.
-    let (c, d) = (dir.path().join("c"), dir.path().join("d"));
-    let extrapolated = ["--set", "scheme.boundary=extrapolated", "--until", "0.2"];
-    let sc = common::run_case(
-        &case,
-        &c,
-        &[&extrapolated[..], &["--threads", "1"]].concat(),
-    );
-    common::run_case(
-        &case,
-        &d,
-        &[&extrapolated[..], &["--threads", "2"]].concat(),
-    );
-    assert_eq!(sc["status"], "ok");
-    let f = "frames/frame_00002.csv";
-    assert!(
-        std::fs::read(c.join(f)).unwrap() == std::fs::read(d.join(f)).unwrap(),
-        "extrapolated walls: {f} differs between 1 and 2 threads"
-    );
+    // The same with the walls' density set from the fluid at every
+    // evaluation: extrapolated pressure, and mDBC's ghost nodes.
+    for model in ["extrapolated", "modified_dynamic"] {
+        let (c, d) = (
+            dir.path().join(model),
+            dir.path().join(format!("{model}-2")),
+        );
+        let set = format!("scheme.boundary={model}");
+        let walls = ["--set", set.as_str(), "--until", "0.2"];
+        let sc = common::run_case(&case, &c, &[&walls[..], &["--threads", "1"]].concat());
+        common::run_case(&case, &d, &[&walls[..], &["--threads", "2"]].concat());
+        assert_eq!(sc["status"], "ok", "{model}");
+        assert_eq!(sc["scheme"]["boundary"], model);
+        let f = "frames/frame_00002.csv";
+        assert!(
+            std::fs::read(c.join(f)).unwrap() == std::fs::read(d.join(f)).unwrap(),
+            "{model} walls: {f} differs between 1 and 2 threads"
+        );
+        assert!(
+            std::fs::read(c.join(f)).unwrap() != std::fs::read(a.join(f)).unwrap(),
+            "{model} walls gave the dynamic walls' result"
+        );
+    }
     let index = std::fs::read_to_string(a.join("frames/index.csv")).unwrap();
     assert_eq!(index.lines().next(), Some("frame,time_s,file"));
     assert_eq!(

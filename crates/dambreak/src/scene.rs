@@ -180,8 +180,12 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     let layers = tank_layers(case, tank);
     let mut boundary = BoundaryParticles::default();
     let interior = fitted(inner_min, inner_max, "tank interior")?;
-    boundary.push_with_volume(
+    // Each wall particle knows its mirror image in the fluid (mDBC's ghost
+    // node): across the tank's inner surface, or out of an obstacle's faces
+    // that do not stand on the tank's floor or against its walls.
+    boundary.push_mirrored(
         &interior.tank_walls(layers),
+        |p| setup::mirror_into_box(p, &inner_min, &inner_max),
         interior.cell_volume(),
         eos.rho0,
     );
@@ -189,7 +193,15 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     for ob in &tank.obstacles {
         let (lo, hi) = (v(ob.min), v(ob.max));
         let lattice = fitted(lo, hi, "obstacle")?;
-        boundary.push_with_volume(&lattice.shell(layers), lattice.cell_volume(), eos.rho0);
+        let touch = 1e-9 * (inner_max - inner_min).norm();
+        let exposed =
+            [0, 1, 2].map(|a| [lo[a] > inner_min[a] + touch, hi[a] < inner_max[a] - touch]);
+        boundary.push_mirrored(
+            &lattice.shell(layers),
+            |p| setup::mirror_out_of_box(p, &lo, &hi, exposed),
+            lattice.cell_volume(),
+            eos.rho0,
+        );
         obstacles.push((lo, hi));
     }
 

@@ -195,8 +195,10 @@ pub struct Scheme {
     pub eta2_over_h2: f64,
     /// Fluid density band [lo, hi] * rho0 outside which the run stops. Default (0.8, 1.25).
     pub density_band: (f64, f64),
-    /// Wall model: `dynamic` (DBC, the default: wall density by continuity) or
-    /// `extrapolated` (wall pressure extrapolated from the fluid, Adami et al. 2012).
+    /// Wall model: `dynamic` (DBC, the default: wall density by continuity),
+    /// `extrapolated` (wall pressure extrapolated from the fluid, Adami et al.
+    /// 2012) or `modified_dynamic` (mDBC, English et al. 2022: wall density
+    /// from a corrected interpolation at each particle's mirror image in the fluid).
     pub boundary: dambreak_sph::BoundaryModel,
 }
 

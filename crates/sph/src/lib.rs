@@ -3,8 +3,8 @@
 //! Weakly-compressible SPH as in Prakash, Debroux & Cleary (the seed paper,
 //! eqs. 1-6): a C2 spline kernel, the continuity form of density (eq. 3),
 //! momentum with Cleary's viscosity (eq. 4) and the Tait equation of state
-//! with c_s = 10 V (eqs. 5-6), over fixed boundary particles (dynamic, or
-//! with the pressure extrapolated from the fluid: [`BoundaryModel`]).
+//! with c_s = 10 V (eqs. 5-6), over fixed boundary particles (dynamic, with
+//! the pressure extrapolated from the fluid, or mDBC: [`BoundaryModel`]).
 //!
 //! It knows nothing of DEMs or files: give it fluid and boundary particles,
 //! a [`SchemeParams`] and a [`Domain`], then call [`Simulation::step`].

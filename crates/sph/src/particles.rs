@@ -77,14 +77,19 @@ impl FluidParticles {
     }
 }
 
-/// Fixed boundary particles (dynamic boundary condition, Crespo et al. 2007):
-/// they never move, but their density evolves by continuity (eq. 3) with the
-/// fluid around them, so their pressure pushes approaching fluid back.
+/// Fixed boundary particles: they never move, but their density (set by the
+/// [`BoundaryModel`](crate::BoundaryModel)) gives them a pressure that pushes
+/// approaching fluid back.
 #[derive(Clone, Debug, Default)]
 pub struct BoundaryParticles {
     pub pos: Vec<Vec3>,
     pub rho: Vec<f64>,
     pub mass: Vec<f64>,
+    /// From each particle to its mirror image across the wall surface, into
+    /// the fluid: twice its distance to the surface along the surface's
+    /// normal (mDBC's ghost node). Zero where the scene gives none; only
+    /// [`BoundaryModel::ModifiedDynamic`](crate::BoundaryModel) reads it.
+    pub ghost: Vec<Vec3>,
 }
 
 impl BoundaryParticles {
@@ -101,15 +106,30 @@ impl BoundaryParticles {
 
     /// Adds boundary particles of density `rho0`, each standing for `volume`.
     pub fn push_with_volume(&mut self, positions: &[Vec3], volume: f64, rho0: f64) {
+        self.push_mirrored(positions, |_| Vec3::zeros(), volume, rho0);
+    }
+
+    /// Adds boundary particles of density `rho0`, each standing for `volume`,
+    /// with their ghost offsets (see [`BoundaryParticles::ghost`]).
+    pub fn push_mirrored(
+        &mut self,
+        positions: &[Vec3],
+        ghost: impl Fn(&Vec3) -> Vec3,
+        volume: f64,
+        rho0: f64,
+    ) {
         for p in positions {
             self.pos.push(*p);
             self.rho.push(rho0);
             self.mass.push(rho0 * volume);
+            self.ghost.push(ghost(p));
         }
     }
+
     pub(crate) fn permute(&mut self, order: &[u32]) {
         self.pos = order.iter().map(|&i| self.pos[i as usize]).collect();
         self.rho = order.iter().map(|&i| self.rho[i as usize]).collect();
         self.mass = order.iter().map(|&i| self.mass[i as usize]).collect();
+        self.ghost = order.iter().map(|&i| self.ghost[i as usize]).collect();
     }
 }

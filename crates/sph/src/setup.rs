@@ -25,6 +25,43 @@ pub fn tank_walls(inner_min: Vec3, inner_max: Vec3, dx: f64, layers: usize) -> V
     FittedLattice::cubic(inner_min, inner_max, dx).tank_walls(layers)
 }
 
+/// From a point outside the box [lo, hi] (a wall particle of a tank whose
+/// interior is the box) to its mirror image across the nearest point of the
+/// box's surface: 2 (clamp(p) - p). A particle beyond an edge or a corner
+/// mirrors diagonally, through the edge or corner itself.
+pub fn mirror_into_box(p: &Vec3, lo: &Vec3, hi: &Vec3) -> Vec3 {
+    let nearest = Vec3::from_fn(|a, _| p[a].clamp(lo[a], hi[a]));
+    2.0 * (nearest - p)
+}
+
+/// From a point inside the solid box [lo, hi] (a particle of an obstacle)
+/// to its mirror image across the nearest of the faces that fluid can reach
+/// (`exposed[axis]` = [the face at lo, the face at hi]): twice its depth
+/// along that face's outward normal. Where faces tie (a particle on an edge's
+/// or a corner's diagonal) it mirrors across each of them, diagonally out of
+/// the edge or corner. Zero when no face is exposed.
+pub fn mirror_out_of_box(p: &Vec3, lo: &Vec3, hi: &Vec3, exposed: [[bool; 2]; 3]) -> Vec3 {
+    let mut faces = Vec::with_capacity(6);
+    for a in 0..3 {
+        for (side, depth, outward) in [(0, p[a] - lo[a], -1.0), (1, hi[a] - p[a], 1.0)] {
+            if exposed[a][side] {
+                faces.push((depth.max(0.0), a, outward));
+            }
+        }
+    }
+    let Some(nearest) = faces.iter().map(|f| f.0).reduce(f64::min) else {
+        return Vec3::zeros();
+    };
+    let tie = 1e-9 * (hi - lo).norm();
+    let mut out = Vec3::zeros();
+    for (depth, a, outward) in faces {
+        if depth <= nearest + tie {
+            out[a] = 2.0 * depth * outward;
+        }
+    }
+    out
+}
+
 /// How far a fitted lattice may stretch or squeeze the requested spacing to
 /// fit a length exactly: half a cell over four cells. Beyond that the scene
 /// is too coarse for the geometry and should use a finer spacing.
@@ -188,6 +225,47 @@ pub fn layers_for_support(support: f64, dx: f64) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wall_particles_mirror_across_the_nearest_wall_surface() {
+        let (lo, hi) = (Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0));
+        let dx = 0.1;
+        // Under the floor, 1.5 spacings deep: 3 spacings up, into the water.
+        let floor = mirror_into_box(&Vec3::new(0.45, 0.55, -0.15), &lo, &hi);
+        assert!((floor - Vec3::new(0.0, 0.0, 0.3)).norm() < 1e-12);
+        // Beyond a side wall at mid height.
+        let side = mirror_into_box(&Vec3::new(1.05, 0.5, 0.5), &lo, &hi);
+        assert!((side - Vec3::new(-0.1, 0.0, 0.0)).norm() < 1e-12);
+        // Below the bottom edge: diagonally through the edge.
+        let edge = mirror_into_box(&Vec3::new(-0.05, 0.5, -0.15), &lo, &hi);
+        assert!((edge - Vec3::new(0.1, 0.0, 0.3)).norm() < 1e-12);
+        // Every wall particle's mirror lands inside the tank.
+        let lattice = FittedLattice::cubic(lo, hi, dx);
+        for p in lattice.tank_walls(3) {
+            let m = p + mirror_into_box(&p, &lo, &hi);
+            assert!((0..3).all(|a| m[a] >= lo[a] - 1e-12 && m[a] <= hi[a] + 1e-12));
+        }
+    }
+
+    #[test]
+    fn obstacle_particles_mirror_out_of_the_faces_the_fluid_reaches() {
+        let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.4, 0.2));
+        // The bottom face stands on the tank floor: no fluid under it.
+        let exposed = [[true, true], [true, true], [false, true]];
+        // Near the top, half a spacing deep: out through the top.
+        let top = mirror_out_of_box(&Vec3::new(0.2, 0.2, 0.15), &lo, &hi, exposed);
+        assert!((top - Vec3::new(0.0, 0.0, 0.1)).norm() < 1e-12);
+        // Near the floor, the bottom face is not a way out: out of the side.
+        let low = mirror_out_of_box(&Vec3::new(0.05, 0.2, 0.01), &lo, &hi, exposed);
+        assert!((low - Vec3::new(-0.1, 0.0, 0.0)).norm() < 1e-12);
+        // On a vertical edge's diagonal: out of both faces.
+        let edge = mirror_out_of_box(&Vec3::new(0.35, 0.35, 0.05), &lo, &hi, exposed);
+        assert!((edge - Vec3::new(0.1, 0.1, 0.0)).norm() < 1e-12);
+        assert_eq!(
+            mirror_out_of_box(&Vec3::new(0.1, 0.1, 0.1), &lo, &hi, [[false; 2]; 3]),
+            Vec3::zeros()
+        );
+    }
 
     #[test]
     fn counts_without_points_match_the_points() {

@@ -9,13 +9,16 @@
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `density_rate`: continuity (eq. 3) + optional density diffusion, at the
 //!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5)
-//!    (extrapolated walls first take theirs from that fluid state);
+//!    (walls whose density is not a state of their own, extrapolated or
+//!    mDBC, first take theirs from that fluid state);
 //! 6. `forces`: momentum (eq. 4) at the same predicted state;
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
 //!    back to the start of the step and the failing state is kept for output.
 
-use crate::boundary_model::{BoundaryModel, extrapolated_boundary_density};
+use crate::boundary_model::{
+    BoundaryModel, extrapolated_boundary_density, modified_dynamic_boundary_density,
+};
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
@@ -291,6 +294,20 @@ impl Simulation {
                 "there are no fluid particles".into(),
             ));
         }
+        if params.boundary == BoundaryModel::ModifiedDynamic {
+            if boundary.ghost.len() != boundary.len() {
+                return Err(SphError::InvalidSetup(format!(
+                    "{} ghost offsets for {} boundary particles",
+                    boundary.ghost.len(),
+                    boundary.len()
+                )));
+            }
+            if !boundary.is_empty() && boundary.ghost.iter().all(|g| *g == Vec3::zeros()) {
+                return Err(SphError::InvalidSetup(
+                    "modified_dynamic walls need each boundary particle's mirror image across the wall, and this scene gives none".into(),
+                ));
+            }
+        }
         if let Some(i) = fluid.pos.iter().position(|p| !domain.contains(p)) {
             return Err(SphError::InvalidSetup(format!(
                 "fluid particle {} at {:?} starts outside the domain {:?} .. {:?}",
@@ -331,10 +348,10 @@ impl Simulation {
         sim.pred.rho_boundary = sim.boundary.rho.clone();
         sim.pred.p_over_rho2_boundary = vec![0.0; sim.boundary.len()];
         sim.predict(0.0);
-        // Walls hold the initial water from the first step: both models start
-        // from the extrapolated hydrostatic pressure (dynamic walls then evolve
-        // it by continuity; extrapolated ones recompute it every evaluation).
-        sim.set_extrapolated_boundary_density();
+        // Walls hold the initial water from the first step: dynamic walls
+        // start from the extrapolated hydrostatic pressure and then evolve it
+        // by continuity; the other models set it from the fluid every evaluation.
+        sim.set_boundary_density_from_fluid();
         sim.predict(0.0);
         sim.evaluate_rates();
         Ok(sim)
@@ -389,8 +406,8 @@ impl Simulation {
         let t = Instant::now();
         self.predict(dt);
         self.times.integrate += t.elapsed();
-        if self.params.boundary == BoundaryModel::Extrapolated {
-            self.set_extrapolated_boundary_density();
+        if self.params.boundary.sets_wall_density_from_fluid() {
+            self.set_boundary_density_from_fluid();
         }
         let e = &self.totals.energy;
         let power_before = (e.viscous_power, e.diffusion_power, e.wall_power);
@@ -460,7 +477,7 @@ impl Simulation {
             .par_iter_mut()
             .zip(drho)
             .for_each(|(r, d)| *r += d * half);
-        if self.params.boundary != BoundaryModel::Dynamic {
+        if !self.params.boundary.integrates_wall_density() {
             return;
         }
         let rho0 = self.params.eos.rho0;
@@ -547,8 +564,8 @@ impl Simulation {
 
     /// The state the rates are evaluated at: v + dt/2 a, rho + dt/2 drho/dt
     /// (v and rho already hold the half-kicked values), and P / rho^2 there;
-    /// for dynamic walls also theirs (extrapolated walls follow the fluid,
-    /// [`Simulation::set_extrapolated_boundary_density`]).
+    /// for dynamic walls also theirs (the other models follow the fluid,
+    /// [`Simulation::set_boundary_density_from_fluid`]).
     fn predict(&mut self, dt: f64) {
         let half = 0.5 * dt;
         let eos = self.params.eos;
@@ -572,7 +589,7 @@ impl Simulation {
             .par_iter()
             .map(|&r| eos.pressure(r) / (r * r))
             .collect();
-        if self.params.boundary == BoundaryModel::Extrapolated {
+        if !self.params.boundary.integrates_wall_density() {
             // Set from the predicted fluid by the density-rate stage.
             return;
         }
@@ -586,26 +603,21 @@ impl Simulation {
     }
 
     /// Sets the active boundary's density (and its predicted density and
-    /// P / rho^2) to the pressure extrapolated from the predicted fluid
-    /// state ([`extrapolated_boundary_density`]); the rest of the boundary,
-    /// out of the fluid's reach, stays as it is.
-    fn set_extrapolated_boundary_density(&mut self) {
-        let (h, eos, g) = (self.params.h, self.params.eos, self.params.gravity);
+    /// P / rho^2) from the predicted fluid state: by mDBC
+    /// ([`modified_dynamic_boundary_density`]) for those walls, otherwise the
+    /// pressure extrapolated hydrostatically ([`extrapolated_boundary_density`],
+    /// also the dynamic walls' start). The rest of the boundary, out of the
+    /// fluid's reach, stays as it is.
+    fn set_boundary_density_from_fluid(&mut self) {
+        let h = self.params.h;
         let t = Instant::now();
-        let (grid, f, b, pred) = (&self.grid, &self.fluid, &self.boundary, &self.pred);
         let rho = match self.params.kernel {
-            KernelKind::CubicSpline => extrapolated_boundary_density(
-                &pair_sets(CubicSpline::new(h), grid, f, b, pred),
-                &eos,
-                g,
-            ),
-            KernelKind::WendlandC2 => extrapolated_boundary_density(
-                &pair_sets(WendlandC2::new(h), grid, f, b, pred),
-                &eos,
-                g,
-            ),
+            KernelKind::CubicSpline => self.boundary_density_from_fluid(CubicSpline::new(h)),
+            KernelKind::WendlandC2 => self.boundary_density_from_fluid(WendlandC2::new(h)),
         };
+        let eos = self.params.eos;
         for (&i, r) in self.grid.active_boundary.iter().zip(rho) {
+            let Some(r) = r else { continue };
             let i = i as usize;
             self.boundary_undo.push((i as u32, self.boundary.rho[i]));
             self.boundary.rho[i] = r;
@@ -613,6 +625,22 @@ impl Simulation {
             self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
         }
         self.times.density_rate += t.elapsed();
+    }
+
+    fn boundary_density_from_fluid<K: SmoothingKernel>(&self, kernel: K) -> Vec<Option<f64>> {
+        let p = &self.params;
+        let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
+        match p.boundary {
+            BoundaryModel::ModifiedDynamic => {
+                modified_dynamic_boundary_density(&sets, &self.boundary.ghost, p.eos.rho0)
+            }
+            BoundaryModel::Dynamic | BoundaryModel::Extrapolated => {
+                extrapolated_boundary_density(&sets, &p.eos, p.gravity)
+                    .into_iter()
+                    .map(Some)
+                    .collect()
+            }
+        }
     }
 
     /// Density rates and accelerations at the predicted state; returns the
@@ -854,7 +882,9 @@ impl Simulation {
             elastic_fluid: elastic(&f.mass, &f.rho),
             elastic_boundary: match p.boundary {
                 BoundaryModel::Dynamic => elastic(&b.mass, &b.rho),
-                BoundaryModel::Extrapolated => self.totals.energy.wall_intake,
+                BoundaryModel::Extrapolated | BoundaryModel::ModifiedDynamic => {
+                    self.totals.energy.wall_intake
+                }
             },
             dissipated: self.totals.energy.dissipated,
             dissipated_artificial: self.totals.energy.dissipated * artificial_share,

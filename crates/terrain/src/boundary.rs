@@ -77,6 +77,21 @@ impl TerrainParticles {
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
     }
+    /// From particle `i` to its mirror image across the surface it belongs
+    /// to, along that surface's normal (the ghost node of the mDBC wall
+    /// model). A terrain particle in layer k stands (k + 1/2) spacings below
+    /// the DEM, so (k + 1/2) s n_z from its tangent plane; a wall particle
+    /// k columns out stands (k - 1/2) s from the face of the data.
+    pub fn mirror_offset(&self, i: usize) -> Vector3<f64> {
+        let (n, k, s) = (self.normal[i], self.layer[i] as f64, self.spacing);
+        let distance = if self.wall[i] {
+            (k - 0.5).max(0.5) * s
+        } else {
+            (k + 0.5) * s * n.z
+        };
+        2.0 * distance * n
+    }
+
     fn push(&mut self, p: Vector3<f64>, n: Vector3<f64>, area: f64, layer: u16, wall: bool) {
         self.pos.push(p);
         self.normal.push(n);
@@ -474,6 +489,36 @@ mod tests {
         assert_eq!(p.len(), 40 * 40 * 4);
     }
 
+    /// Each particle's mirror image lies as far above the DEM's tangent
+    /// plane as the particle lies below it.
+    #[test]
+    fn particles_mirror_across_the_tangent_plane_of_the_dem() {
+        let s = 1.0;
+        // z = 0.5 x: 26.6 degrees.
+        let dem = synthetic::plane(40, 40, 1.0, 0.5, 0.0, 0.0);
+        let opts = BoundaryOptions {
+            spacing: s,
+            layers: 3,
+            edges: EdgeMode::Open,
+        };
+        let (p, _) = boundary_particles(&dem, &opts).unwrap();
+        let mut checked = 0;
+        for i in 0..p.len() {
+            let (x, y) = (p.pos[i].x, p.pos[i].y);
+            let Some(z) = dem.elevation(x, y) else {
+                continue;
+            };
+            let below = (Vector3::new(x, y, z) - p.pos[i]).dot(&p.normal[i]);
+            let mirror = p.pos[i] + p.mirror_offset(i);
+            let above = (mirror - Vector3::new(x, y, z)).dot(&p.normal[i]);
+            assert!(
+                below > 0.0 && (above - below).abs() < 1e-9 * s,
+                "{below} {above}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 100);
+    }
     #[test]
     fn nodata_edges_become_walls_of_the_given_height() {
         let dem = synthetic::plane(20, 20, 1.0, 0.0, 0.0, 5.0);

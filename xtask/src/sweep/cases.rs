@@ -32,7 +32,8 @@ const BOX_OPTIONS: &[Opt] = &[
     ("wendland", &["scheme.kernel=WendlandC2"], false),
     ("no-diffusion", &["scheme.density_diffusion=0.0"], false),
     ("cfl-0.3", &["time_step.acoustic=0.3"], false),
-    ("extrapolated", &["scheme.boundary=extrapolated"], false),
+    ("mdbc", &["scheme.boundary=modified_dynamic"], false),
+    ("extrapolated", &["scheme.boundary=extrapolated"], true),
     ("layers-2", &["scene.boundary_layers=2"], true),
     ("seed", &["preset=seed"], true),
     ("cfl-0.4", &["time_step.acoustic=0.4"], true),
@@ -45,7 +46,8 @@ const RITTER_OPTIONS: &[Opt] = &[
     ("wendland", &["scheme.kernel=WendlandC2"], false),
     ("no-diffusion", &["scheme.density_diffusion=0.0"], false),
     ("cfl-0.3", &["time_step.acoustic=0.3"], false),
-    ("extrapolated", &["scheme.boundary=extrapolated"], false),
+    ("mdbc", &["scheme.boundary=modified_dynamic"], false),
+    ("extrapolated", &["scheme.boundary=extrapolated"], true),
     ("layers-2", &["scene.boundary_layers=2"], true),
     ("cfl-0.4", &["time_step.acoustic=0.4"], true),
     ("layers-4", &["scene.boundary_layers=4"], true),
@@ -394,10 +396,11 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     let data = ctx.data.ok_or("needs the data bundle")?;
     let started = std::time::Instant::now();
     report.push_str(&format!(
-        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`wendland`: Wendland C2 instead of the seed's cubic spline), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`extrapolated`: wall pressure extrapolated from the fluid, Adami et al. 2012, instead of dynamic boundary particles{}){}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
+        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`wendland`: Wendland C2 instead of the seed's cubic spline), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`mdbc`: wall density from a corrected interpolation at each wall particle's mirror image in the fluid, English et al. 2022{}; instead of dynamic boundary particles{}){}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
         if ctx.quick { "the middle spacing" } else { "two spacings" },
         if ctx.quick { "" } else { "; `seed`: the seed scheme exactly, also without artificial viscosity" },
         if ctx.quick { "" } else { ", `cfl-0.4`" },
+        if ctx.quick { "" } else { "; `extrapolated`: wall pressure extrapolated from the fluid, Adami et al. 2012" },
         if ctx.quick { "" } else { "; `layers-2`, `layers-4`: the number of wall layers instead of the default ceil(2h/dx) = 3" },
         if ctx.quick { "" } else { ", and h/dx (`h-1.5` instead of 1.3)" },
     ));
@@ -527,6 +530,7 @@ const SPHERIC_OPTIONS: &[Opt] = &[
     ("no-diffusion", &["scheme.density_diffusion=0.0"], true),
     ("cfl-0.3", &["time_step.acoustic=0.3"], true),
     ("no-alpha", &["scheme.artificial_viscosity=0.0"], true),
+    ("mdbc", &["scheme.boundary=modified_dynamic"], true),
 ];
 
 fn spheric_sweep(quick: bool) -> Sweep {
@@ -679,6 +683,7 @@ fn shipped_note(rows_box: &[Row], rows_rt: &[Row]) -> String {
     };
     found.extend(describe("wendland", "the Wendland kernel"));
     found.extend(describe("extrapolated", "extrapolated wall pressure"));
+    found.extend(describe("mdbc", "mDBC walls"));
     found.extend(describe("no-diffusion", "without density diffusion"));
     format!(
         "### What the shipped cases use\n\nThe box and Ritter cases (and `cases/spheric-test2.ron` at dx = 0.04 m, validated at 0.05 m quick and 0.025 m full) use the `delta` preset: the seed's cubic spline kernel, density diffusion delta = 0.1 (Fourtakas et al. 2019), acoustic time-step factor 0.2, dynamic boundary particles with ceil(2h/dx) = 3 layers, h/dx = 1.3; the box also has artificial viscosity alpha = 0.01, Ritter none (its flow is meant to be frictionless). The box runs at dx = 0.05 m, Ritter at 0.02 m (quick) and 0.01 m (full). Why: the cubic spline is the seed paper's kernel (the scheme under test, so it stays the default whichever kernel wins here); density diffusion keeps the thinning Ritter flow inside the density band (without it the seed scheme stops at t = 0.9 s, `cases/ritter.ron`); the spacings are what the quick validation can afford. In this sweep: box {}; Ritter {}.\n\nFindings: {}.\n\n",
