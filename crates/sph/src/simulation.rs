@@ -9,8 +9,7 @@
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `density_rate`: continuity (eq. 3) + optional density diffusion, at the
 //!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5)
-//!    (walls whose density is not a state of their own, extrapolated or
-//!    mDBC, first take theirs from that fluid state);
+//!    (extrapolated and mDBC walls first take theirs from that fluid state);
 //! 6. `forces`: momentum (eq. 4) at the same predicted state;
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
