@@ -40,7 +40,12 @@ pub fn build() -> Result<PathBuf, String> {
             "cargo build --release -p dambreak failed ({status})"
         ));
     }
-    Ok(root().join("target/release/dambreak"))
+    // Where cargo put it: CARGO_TARGET_DIR when set (a path relative to the
+    // workspace root, as cargo reads it), else target/.
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .map_or_else(|| root().join("target"), |t| root().join(t));
+    Ok(target.join("release/dambreak"))
 }
 
 /// One run's outcome: its summary (also for a run that went unstable).

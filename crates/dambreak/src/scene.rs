@@ -102,6 +102,7 @@ pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
         viscosity: case.fluid.viscosity_pa_s,
         artificial_viscosity: case.artificial_viscosity(),
         xi: case.scheme.xi,
+        wall_viscosity_factor: case.scheme.wall_viscosity_factor,
         eta2_over_h2: case.scheme.eta2_over_h2,
         gravity: v(case.gravity_m_s2),
         density_diffusion: case.density_diffusion(),

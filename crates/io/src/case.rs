@@ -191,6 +191,10 @@ pub struct Scheme {
     pub artificial_viscosity: Option<f64>,
     /// Cleary's viscous factor xi. Default 4.963 (3D).
     pub xi: f64,
+    /// Factor on the viscous term (physical + artificial) between fluid and
+    /// wall particles (DualSPHysics' ViscoBoundFactor): 1 (default) no-slip
+    /// walls, 0 free-slip walls that only push.
+    pub wall_viscosity_factor: f64,
     /// eta^2 / h^2. Default 0.01 (seed).
     pub eta2_over_h2: f64,
     /// Fluid density band [lo, hi] * rho0 outside which the run stops. Default (0.8, 1.25).
@@ -210,6 +214,7 @@ impl Default for Scheme {
             density_diffusion: None,
             artificial_viscosity: None,
             xi: dambreak_sph::CLEARY_XI_3D,
+            wall_viscosity_factor: 1.0,
             eta2_over_h2: 0.01,
             density_band: (0.8, 1.25),
             boundary: dambreak_sph::BoundaryModel::Dynamic,
@@ -708,6 +713,13 @@ impl Case {
             }
         }
         positive("scheme.xi", s.xi)?;
+        if !(s.wall_viscosity_factor.is_finite() && s.wall_viscosity_factor >= 0.0) {
+            return bad(
+                "scheme.wall_viscosity_factor",
+                s.wall_viscosity_factor.to_string(),
+                "a finite number >= 0 (1: no-slip walls, 0: free-slip)",
+            );
+        }
         positive("scheme.eta2_over_h2", s.eta2_over_h2)?;
         let (lo, hi) = s.density_band;
         if !(lo > 0.0 && lo < 1.0 && hi > 1.0 && hi.is_finite()) {

@@ -36,6 +36,7 @@ fn params(dx: f64, eos: Tait) -> SchemeParams {
         viscosity: 1e-3,
         artificial_viscosity: 0.01,
         xi: CLEARY_XI_3D,
+        wall_viscosity_factor: 1.0,
         eta2_over_h2: 0.01,
         gravity: Vec3::new(0.0, 0.0, -G),
         density_diffusion: Some(0.1),
@@ -112,7 +113,13 @@ fn force_loop(c: &mut Criterion) {
                 p_over_rho2: &zeros,
             },
         };
-        let terms = MomentumTerms::new(Vec3::new(0.0, 0.0, -G), 1e-3, CLEARY_XI_3D, 0.01 * h * h);
+        let terms = MomentumTerms::new(
+            Vec3::new(0.0, 0.0, -G),
+            1e-3,
+            CLEARY_XI_3D,
+            0.01 * h * h,
+            1.0,
+        );
         let mut acc = vec![Vec3::zeros(); pos.len()];
         let mut power = vec![ForcePower::default(); pos.len()];
         let interactions = momentum::fluid_accelerations(&sets, &terms, &mut acc, &mut power);

@@ -15,7 +15,7 @@
 //! let eos = Tait::new(1000.0, 20.0, 7);
 //! let params = SchemeParams {
 //!     kernel: KernelKind::CubicSpline, h: 1.3 * dx, eos, viscosity: 1e-3, artificial_viscosity: 0.0,
-//!     xi: CLEARY_XI_3D, eta2_over_h2: 0.01, gravity: Vec3::new(0.0, 0.0, -9.81),
+//!     xi: CLEARY_XI_3D, wall_viscosity_factor: 1.0, eta2_over_h2: 0.01, gravity: Vec3::new(0.0, 0.0, -9.81),
 //!     density_diffusion: Some(0.1), boundary: BoundaryModel::Dynamic, time_step: TimeStepFactors::default(), density_band: (0.8, 1.25),
 //! };
 //! let (lo, hi) = (Vec3::zeros(), Vec3::new(0.5, 0.3, 0.5));

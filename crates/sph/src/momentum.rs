@@ -6,7 +6,10 @@
 //! The viscous part is Cleary's (1996, CSIRO SPH Technical Note 8; also Cleary
 //! 1998, Appl. Math. Modelling 22:981): xi = 4.963 in 3D, eta^2 = 0.01 h^2.
 //! With a single fluid the harmonic mean 4 mu_a mu_b / (mu_a + mu_b) is 2 mu;
-//! walls use the fluid's viscosity (a no-slip wall in the limit of resolution).
+//! walls use the fluid's viscosity (a no-slip wall in the limit of resolution)
+//! times a factor (`SchemeParams::wall_viscosity_factor`, 0 for free slip):
+//! at a spacing far coarser than the wall's boundary layer, a no-slip wall
+//! drags a whole smoothing length of fluid.
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
@@ -24,12 +27,14 @@ pub struct MomentumTerms {
     /// xi * 4 mu_a mu_b / (mu_a + mu_b) for the (single) fluid, with mu the
     /// dynamic viscosity [Pa s].
     pub viscous_coefficient: f64,
+    /// The same for fluid-wall pairs (times the wall viscosity factor).
+    pub wall_viscous_coefficient: f64,
     /// eta^2 = 0.01 h^2.
     pub eta2: f64,
 }
 
 impl MomentumTerms {
-    pub fn new(gravity: Vec3, viscosity: f64, xi: f64, eta2: f64) -> Self {
+    pub fn new(gravity: Vec3, viscosity: f64, xi: f64, eta2: f64, wall_factor: f64) -> Self {
         let harmonic = if viscosity > 0.0 {
             4.0 * viscosity * viscosity / (2.0 * viscosity)
         } else {
@@ -38,6 +43,7 @@ impl MomentumTerms {
         Self {
             gravity,
             viscous_coefficient: xi * harmonic,
+            wall_viscous_coefficient: xi * harmonic * wall_factor,
             eta2,
         }
     }
@@ -77,15 +83,15 @@ pub fn fluid_accelerations<K: SmoothingKernel>(
             let mut pressure = Vec3::zeros();
             let mut viscous_sum = Vec3::zeros();
             let mut pairs = 0u64;
-            let mut pair = |rab: Vec3, r2: f64, vab: Vec3, m_b: f64, rho_b: f64, pb_r2: f64| {
-                let grad = k.grad_factor(r2.sqrt());
-                let viscous =
-                    terms.viscous_coefficient * vab.dot(&rab) / (rho_a * rho_b * (r2 + terms.eta2));
-                let mg = m_b * grad;
-                pressure -= rab * (mg * (pa_r2 + pb_r2));
-                viscous_sum += rab * (mg * viscous);
-                pairs += 1;
-            };
+            let mut pair =
+                |rab: Vec3, r2: f64, vab: Vec3, m_b: f64, rho_b: f64, pb_r2: f64, mu: f64| {
+                    let grad = k.grad_factor(r2.sqrt());
+                    let viscous = mu * vab.dot(&rab) / (rho_a * rho_b * (r2 + terms.eta2));
+                    let mg = m_b * grad;
+                    pressure -= rab * (mg * (pa_r2 + pb_r2));
+                    viscous_sum += rab * (mg * viscous);
+                    pairs += 1;
+                };
             for_each_neighbour(&grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
                 if j != a {
                     pair(
@@ -95,11 +101,13 @@ pub fn fluid_accelerations<K: SmoothingKernel>(
                         f.mass[j],
                         f.rho[j],
                         f.p_over_rho2[j],
+                        terms.viscous_coefficient,
                     );
                 }
             });
             for_each_neighbour(&grid.fluid_boundary[cell], pa, b.pos, s2, |j, rab, r2| {
-                pair(rab, r2, *va, b.mass[j], b.rho[j], b.p_over_rho2[j]);
+                let mu = terms.wall_viscous_coefficient;
+                pair(rab, r2, *va, b.mass[j], b.rho[j], b.p_over_rho2[j], mu);
             });
             *acc = terms.gravity + pressure + viscous_sum;
             *work = ForcePower {

@@ -45,6 +45,11 @@ pub struct SchemeParams {
     pub artificial_viscosity: f64,
     /// Cleary's viscous factor xi (4.963 in 3D).
     pub xi: f64,
+    /// Factor on eq. (4)'s viscous term for fluid-wall pairs (DualSPHysics
+    /// calls it ViscoBoundFactor): 1 makes the walls no-slip at the limit of
+    /// the resolution, 0 free-slip (walls then only push, through pressure).
+    #[serde(default = "one")]
+    pub wall_viscosity_factor: f64,
     /// eta^2 / h^2 (the seed uses 0.01).
     pub eta2_over_h2: f64,
     pub gravity: Vec3,
@@ -70,6 +75,7 @@ impl SchemeParams {
             viscosity: 1e-3,
             artificial_viscosity: 0.0,
             xi: crate::CLEARY_XI_3D,
+            wall_viscosity_factor: 1.0,
             eta2_over_h2: 0.01,
             gravity: Vec3::new(0.0, 0.0, -9.81),
             density_diffusion: None,
@@ -121,6 +127,12 @@ impl SchemeParams {
                 self.artificial_viscosity
             ));
         }
+        if !(self.wall_viscosity_factor.is_finite() && self.wall_viscosity_factor >= 0.0) {
+            return Err(format!(
+                "wall viscosity factor = {}, expected a finite value >= 0",
+                self.wall_viscosity_factor
+            ));
+        }
         if let Some(d) = self.density_diffusion {
             if !(d.is_finite() && (0.0..=1.0).contains(&d)) {
                 return Err(format!(
@@ -142,4 +154,8 @@ impl SchemeParams {
         }
         Ok(())
     }
+}
+
+fn one() -> f64 {
+    1.0
 }

@@ -664,7 +664,13 @@ impl Simulation {
         self.times.density_rate += t.elapsed();
 
         let t = Instant::now();
-        let terms = MomentumTerms::new(p.gravity, p.effective_viscosity(), p.xi, p.eta2());
+        let terms = MomentumTerms::new(
+            p.gravity,
+            p.effective_viscosity(),
+            p.xi,
+            p.eta2(),
+            p.wall_viscosity_factor,
+        );
         self.force_power
             .resize(self.rates.acc.len(), ForcePower::default());
         let interactions = momentum::fluid_accelerations(
@@ -911,6 +917,48 @@ mod tests {
 
     fn test_params(dx: f64) -> SchemeParams {
         SchemeParams::for_tests(dx)
+    }
+
+    /// A fluid particle sliding over a floor at rest: with the wall viscosity
+    /// factor 1 the floor drags it (Cleary's term against a wall at rest),
+    /// with 0 it does not (free slip), and the pressure force is the same.
+    #[test]
+    fn the_wall_viscosity_factor_scales_the_drag_of_walls_and_nothing_else() {
+        let dx = 0.05;
+        let accelerate = |factor: f64| {
+            let mut fluid = FluidParticles::default();
+            // Slightly compressed, so that the floor pushes it up too.
+            fluid.push_lattice(&[Vec3::new(0.5, 0.5, dx / 2.0)], dx, |_| 1010.0);
+            fluid.vel[0] = Vec3::new(1.0, 0.0, 0.0);
+            let mut floor = BoundaryParticles::default();
+            let layers =
+                setup::lattice_box(Vec3::new(0.0, 0.0, -3.0 * dx), Vec3::new(1.0, 1.0, 0.0), dx);
+            floor.push_lattice(&layers, dx, 1000.0);
+            let params = SchemeParams {
+                gravity: Vec3::zeros(),
+                artificial_viscosity: 0.01,
+                wall_viscosity_factor: factor,
+                ..test_params(dx)
+            };
+            let domain = Domain {
+                min: Vec3::new(-0.5, -0.5, -0.5),
+                max: Vec3::new(1.5, 1.5, 1.5),
+            };
+            let sim = Simulation::new(params, fluid, floor, domain, None).unwrap();
+            (sim.rates.acc[0], sim.force_power[0])
+        };
+        let (no_slip, p1) = accelerate(1.0);
+        let (free_slip, p0) = accelerate(0.0);
+        let (half, _) = accelerate(0.5);
+        assert!(no_slip.x < -0.1, "{no_slip:?}");
+        assert!(free_slip.x.abs() < 1e-9, "{free_slip:?}");
+        assert!((half.x - 0.5 * no_slip.x).abs() < 1e-9 * no_slip.x.abs());
+        assert!(p1.viscous < 0.0 && p0.viscous == 0.0);
+        assert!(
+            (no_slip.z - free_slip.z).abs() < 1e-9,
+            "{no_slip:?} {free_slip:?}"
+        );
+        assert_eq!(p1.pressure, p0.pressure);
     }
 
     /// Boundary out of the fluid's reach takes no part in a step: a run with
