@@ -18,7 +18,7 @@
 //!   reach, or whose average is below zero, is at P = 0 (rho0): walls push,
 //!   they never pull. The walls then carry no state and no noise of their own.
 //! - [`BoundaryModel::ModifiedDynamic`] (mDBC, English et al. 2022, Comput.
-//!   Part. Mech. 9:1, eqs. 7-10): each boundary particle b has a ghost node
+//!   Part. Mech. 9:1-15): each boundary particle b has a ghost node
 //!   g, its mirror image across the wall surface into the fluid
 //!   ([`BoundaryParticles::ghost`](crate::BoundaryParticles::ghost)). At
 //!   every rate evaluation the fluid density and its gradient at g come from
@@ -110,8 +110,8 @@ pub fn extrapolated_boundary_density<K: SmoothingKernel>(
 }
 
 /// Below this |det A| of mDBC's interpolation matrix (about 1 in the bulk,
-/// where A is the identity) the gradient is not trusted (English et al.
-/// 2022, sec. 3.2, use 1e-3).
+/// where A is the identity) the gradient is not trusted; 1e-3 is the limit
+/// DualSPHysics' first-order mDBC uses.
 const MDBC_DETERMINANT_LIMIT: f64 = 1e-3;
 
 /// The density of each active boundary particle (`grid.active_boundary`, in
