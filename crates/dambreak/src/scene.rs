@@ -184,9 +184,11 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
     // Each wall particle knows its mirror image in the fluid (mDBC's ghost
     // node): across the tank's inner surface, or out of an obstacle's faces
     // that do not stand on the tank's floor or against its walls.
+    let walls = interior.tank_walls(layers);
     boundary.push_mirrored(
-        &interior.tank_walls(layers),
-        |p| setup::mirror_into_box(p, &inner_min, &inner_max),
+        walls
+            .iter()
+            .map(|p| (*p, setup::mirror_into_box(p, &inner_min, &inner_max))),
         interior.cell_volume(),
         eos.rho0,
     );
@@ -197,9 +199,11 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         let touch = 1e-9 * (inner_max - inner_min).norm();
         let exposed =
             [0, 1, 2].map(|a| [lo[a] > inner_min[a] + touch, hi[a] < inner_max[a] - touch]);
+        let shell = lattice.shell(layers);
         boundary.push_mirrored(
-            &lattice.shell(layers),
-            |p| setup::mirror_out_of_box(p, &lo, &hi, exposed),
+            shell
+                .iter()
+                .map(|p| (*p, setup::mirror_out_of_box(p, &lo, &hi, exposed))),
             lattice.cell_volume(),
             eos.rho0,
         );

@@ -310,10 +310,9 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         fluid.push_with_volume(&[p - offset], *volume, |_| rho);
     }
     let mut boundary = BoundaryParticles::default();
-    for (i, p) in terrain.pos.iter().enumerate() {
-        let ghost = terrain.mirror_offset(i);
-        boundary.push_mirrored(&[p - offset], |_| ghost, dxb * dxb * dxb, eos.rho0);
-    }
+    let mirrored =
+        (terrain.pos.iter().enumerate()).map(|(i, p)| (p - offset, terrain.mirror_offset(i)));
+    boundary.push_mirrored(mirrored, dxb * dxb * dxb, eos.rho0);
 
     // The domain: the boundary's columns (open edges: the DEM's extent, so
     // fluid that runs off leaves at once), from below the deepest particle to

@@ -189,9 +189,10 @@ mod tests {
             setup::hydrostatic_density(&eos, g, depth - p.z)
         });
         let mut walls = BoundaryParticles::default();
+        let tank = setup::tank_walls(lo, hi, dx, 3);
         walls.push_mirrored(
-            &setup::tank_walls(lo, hi, dx, 3),
-            |p| setup::mirror_into_box(p, &lo, &hi),
+            tank.iter()
+                .map(|p| (*p, setup::mirror_into_box(p, &lo, &hi))),
             dx * dx * dx,
             1000.0,
         );

@@ -106,23 +106,22 @@ impl BoundaryParticles {
 
     /// Adds boundary particles of density `rho0`, each standing for `volume`.
     pub fn push_with_volume(&mut self, positions: &[Vec3], volume: f64, rho0: f64) {
-        self.push_mirrored(positions, |_| Vec3::zeros(), volume, rho0);
+        self.push_mirrored(positions.iter().map(|p| (*p, Vec3::zeros())), volume, rho0);
     }
 
     /// Adds boundary particles of density `rho0`, each standing for `volume`,
-    /// with their ghost offsets (see [`BoundaryParticles::ghost`]).
+    /// from (position, ghost offset) pairs (see [`BoundaryParticles::ghost`]).
     pub fn push_mirrored(
         &mut self,
-        positions: &[Vec3],
-        ghost: impl Fn(&Vec3) -> Vec3,
+        particles: impl IntoIterator<Item = (Vec3, Vec3)>,
         volume: f64,
         rho0: f64,
     ) {
-        for p in positions {
-            self.pos.push(*p);
+        for (p, ghost) in particles {
+            self.pos.push(p);
             self.rho.push(rho0);
             self.mass.push(rho0 * volume);
-            self.ghost.push(ghost(p));
+            self.ghost.push(ghost);
         }
     }
 

@@ -563,8 +563,9 @@ impl Simulation {
 
     /// The state the rates are evaluated at: v + dt/2 a, rho + dt/2 drho/dt
     /// (v and rho already hold the half-kicked values), and P / rho^2 there;
-    /// for dynamic walls also theirs (the other models follow the fluid,
-    /// [`Simulation::set_boundary_density_from_fluid`]).
+    /// for walls whose density is a state (dynamic, and mDBC where it falls
+    /// back to dynamic) also theirs, before
+    /// [`Simulation::set_boundary_density_from_fluid`] sets the others.
     fn predict(&mut self, dt: f64) {
         let half = 0.5 * dt;
         let eos = self.params.eos;
