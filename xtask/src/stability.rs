@@ -265,8 +265,8 @@ fn steep_terrain(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<
     let st = &o.summary["stage_seconds"];
     let total: f64 = [
         "neighbour_grid",
-        "density_rate",
-        "forces",
+        "wall_density",
+        "fluid_rates",
         "integrate",
         "diagnostics",
     ]

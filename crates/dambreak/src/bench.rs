@@ -152,13 +152,13 @@ impl BenchReport {
     /// The human-readable report.
     pub fn text(&self) -> String {
         let s = &self.stage_seconds;
-        let total = s.neighbour_grid + s.density_rate + s.forces + s.integrate + s.diagnostics;
+        let total = s.neighbour_grid + s.wall_density + s.fluid_rates + s.integrate + s.diagnostics;
         let share = |x: f64| 100.0 * x / total.max(1e-300);
         format!(
             "dambreak bench: 3D dam break, {} fluid + {} boundary particles ({:.0} active), dx = {:.4} m, h/dx = {}, {} threads\n\
              {} steps (after {} warm-up) in {:.2} s: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.3e} per thread), {:.1} interactions per particle-step\n\
              peak resident set {}\n\
-             stages: neighbour grid {:.0} %, density rate {:.0} %, forces {:.0} %, integrate {:.0} %, diagnostics {:.0} %",
+             stages: neighbour grid {:.0} %, wall density {:.0} %, fluid rates {:.0} %, integrate {:.0} %, diagnostics {:.0} %",
             self.particles,
             self.boundary_particles,
             self.active_boundary_particles,
@@ -180,8 +180,8 @@ impl BenchReport {
                 _ => "unknown on this OS".into(),
             },
             share(s.neighbour_grid),
-            share(s.density_rate),
-            share(s.forces),
+            share(s.wall_density),
+            share(s.fluid_rates),
             share(s.integrate),
             share(s.diagnostics),
         )

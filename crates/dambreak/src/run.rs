@@ -145,8 +145,8 @@ fn stop_on_signals() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
 #[derive(Debug, Serialize)]
 pub struct StageSeconds {
     pub neighbour_grid: f64,
-    pub density_rate: f64,
-    pub forces: f64,
+    pub wall_density: f64,
+    pub fluid_rates: f64,
     pub integrate: f64,
     pub diagnostics: f64,
     pub output: f64,
@@ -161,8 +161,8 @@ impl StageSeconds {
     ) -> Self {
         Self {
             neighbour_grid: t.neighbour_grid.as_secs_f64(),
-            density_rate: t.density_rate.as_secs_f64(),
-            forces: t.forces.as_secs_f64(),
+            wall_density: t.wall_density.as_secs_f64(),
+            fluid_rates: t.fluid_rates.as_secs_f64(),
             integrate: t.integrate.as_secs_f64(),
             diagnostics: (t.diagnostics + driver_diagnostics).as_secs_f64(),
             output: output.as_secs_f64(),

@@ -1,13 +1,16 @@
-//! `cargo bench -p dambreak-sph`: the neighbour grid, the force loop and a
+//! `cargo bench -p dambreak-sph`: the neighbour grid, the force loop (the
+//! fluid's continuity, density diffusion and momentum in their one pass) and a
 //! whole step on a 3D dam break (a water column in a tank, h = 1.3 dx) at
 //! several sizes. The force loop's throughput is in interactions (pairs
 //! within the support evaluated, as `summary.json` counts them), the grid's
 //! and the step's in fluid particles.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dambreak_sph::density_diffusion::DensityDiffusion;
+use dambreak_sph::fluid_rates::{FluidRatesOut, fluid_rates};
 use dambreak_sph::interaction::{PairSets, SetView};
 use dambreak_sph::kernel::CubicSpline;
-use dambreak_sph::momentum::{self, ForcePower, MomentumTerms};
+use dambreak_sph::momentum::{ForcePower, MomentumTerms};
 use dambreak_sph::neighbour_grid::{CellLattice, NeighbourGrid};
 use dambreak_sph::*;
 use std::hint::black_box;
@@ -120,16 +123,21 @@ fn force_loop(c: &mut Criterion) {
             0.01 * h * h,
             1.0,
         );
+        let diffusion = DensityDiffusion::new(0.1, h, &eos, terms.gravity, terms.eta2);
+        let mut drho = vec![0.0; pos.len()];
         let mut acc = vec![Vec3::zeros(); pos.len()];
         let mut power = vec![ForcePower::default(); pos.len()];
-        let interactions = momentum::fluid_accelerations(&sets, &terms, &mut acc, &mut power);
-        group.throughput(Throughput::Elements(interactions));
+        let mut pass = || {
+            let out = FluidRatesOut {
+                drho: &mut drho,
+                acc: &mut acc,
+                power: &mut power,
+            };
+            fluid_rates(&sets, Some(&diffusion), &terms, out)
+        };
+        group.throughput(Throughput::Elements(pass()));
         group.bench_function(BenchmarkId::from_parameter(pos.len()), |bench| {
-            bench.iter(|| {
-                black_box(momentum::fluid_accelerations(
-                    &sets, &terms, &mut acc, &mut power,
-                ))
-            })
+            bench.iter(|| black_box(pass()))
         });
     }
     group.finish();

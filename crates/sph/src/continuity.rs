@@ -4,36 +4,16 @@
 //! are at rest, v_b = 0); boundary particles sum over fluid neighbours only,
 //! which is what makes them push back (dynamic boundary condition).
 
-use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::neighbour_grid::for_each_neighbour;
-use rayon::prelude::*;
+use crate::particles::Vec3;
 
-/// d rho / dt of every fluid particle, with density diffusion when given.
-pub fn fluid_density_rate<K: SmoothingKernel>(
-    sets: &PairSets<'_, K>,
-    diffusion: Option<&DensityDiffusion>,
-    out: &mut [f64],
-) {
-    let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
-    let s2 = sets.support2();
-    out.par_iter_mut().enumerate().for_each(|(a, rate)| {
-        let cell = grid.fluid_cell_of[a] as usize;
-        let (pa, va, rho_a) = (&f.pos[a], &f.vel[a], f.rho[a]);
-        let mut sum = 0.0;
-        for_each_neighbour(&grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
-            let grad = k.grad_factor(r2.sqrt());
-            sum += f.mass[j] * (va - f.vel[j]).dot(&rab) * grad;
-            if let Some(d) = diffusion {
-                sum += d.pair(rho_a, f.rho[j], f.mass[j], &rab, r2, grad);
-            }
-        });
-        for_each_neighbour(&grid.fluid_boundary[cell], pa, b.pos, s2, |j, rab, r2| {
-            sum += b.mass[j] * va.dot(&rab) * k.grad_factor(r2.sqrt());
-        });
-        *rate = sum;
-    });
+/// Neighbour b's share of d rho_a / dt: m_b v_ab . grad_a W_ab, with
+/// `grad` the kernel's F(|r_ab|) (grad_a W_ab = r_ab F). The fluid's sum over
+/// its neighbours is taken in [`crate::fluid_rates`], together with momentum.
+#[inline(always)]
+pub fn pair_rate(mass_b: f64, vab: &Vec3, rab: &Vec3, grad: f64) -> f64 {
+    mass_b * vab.dot(rab) * grad
 }
 
 /// d rho / dt of each active boundary particle (`grid.active_boundary`, in
@@ -44,7 +24,7 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
     sets.fold_active_boundary(
         0.0,
         // v_ij = 0 - v_j
-        |sum, j, rij, r2| *sum -= f.mass[j] * f.vel[j].dot(rij) * k.grad_factor(r2.sqrt()),
+        |sum, j, rij, r2| *sum -= pair_rate(f.mass[j], &f.vel[j], rij, k.grad_factor(r2.sqrt())),
         |sum| sum,
     )
 }

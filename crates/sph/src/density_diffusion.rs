@@ -58,7 +58,7 @@ impl DensityDiffusion {
     #[inline(always)]
     pub fn hydrostatic_difference(&self, rho_a: f64, rho_b: f64, rab: &Vec3) -> f64 {
         let mean = 0.5 * (rho_a + rho_b) * self.inv_rho0;
-        -self.hydrostatic.dot(rab) * mean.powi(self.exponent)
+        -self.hydrostatic.dot(rab) * powi_inline(mean, self.exponent)
     }
 
     /// The contribution of fluid neighbour b to d rho_a / dt. `grad_factor` is
@@ -79,9 +79,43 @@ impl DensityDiffusion {
     }
 }
 
+/// x^n by the same square-and-multiply sequence as `f64::powi` (the
+/// compiler's `__powidf2`: the result is bit for bit the same), but inlined:
+/// with the exponent a run-time value, `powi` is a function call in the
+/// innermost pair loop.
+#[inline(always)]
+fn powi_inline(mut x: f64, n: i32) -> f64 {
+    let mut bits = n.unsigned_abs();
+    let mut product = 1.0;
+    loop {
+        if bits & 1 != 0 {
+            product *= x;
+        }
+        bits >>= 1;
+        if bits == 0 {
+            break;
+        }
+        x *= x;
+    }
+    if n < 0 { 1.0 / product } else { product }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn powi_inline_is_powi_bit_for_bit() {
+        let mut x = 0.9f64;
+        for _ in 0..2000 {
+            // 0.9 .. 1.1, where the densities live, and beyond.
+            x = 0.5 + (x * 7919.0).fract() * 1.5;
+            for n in -9..=9 {
+                let n = std::hint::black_box(n);
+                assert_eq!(powi_inline(x, n).to_bits(), x.powi(n).to_bits(), "{x}^{n}");
+            }
+        }
+    }
 
     /// Two particles at rest on the equation of state's hydrostatic profile,
     /// at the bottom of a 1 m column (the steepest part): no diffusion.

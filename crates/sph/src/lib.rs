@@ -39,6 +39,7 @@ pub mod density_diffusion;
 pub mod domain;
 pub mod equation_of_state;
 mod error;
+pub mod fluid_rates;
 pub mod interaction;
 pub mod kernel;
 pub mod momentum;

@@ -11,11 +11,7 @@
 //! at a spacing far coarser than the wall's boundary layer, a no-slip wall
 //! drags a whole smoothing length of fluid.
 
-use crate::interaction::PairSets;
-use crate::kernel::SmoothingKernel;
-use crate::neighbour_grid::for_each_neighbour;
 use crate::particles::Vec3;
-use rayon::prelude::*;
 
 /// Cleary's factor for the viscous term in three dimensions.
 pub const CLEARY_XI_3D: f64 = 4.963;
@@ -60,61 +56,62 @@ pub struct ForcePower {
     pub viscous: f64,
 }
 
-/// Accelerations of every fluid particle, and in `power` the power of its
-/// pressure and viscous forces; returns the number of pairs within the
-/// support that were evaluated (the "interactions" of the run report).
-///
-/// The pressure and viscous parts are summed apart so that each one's power
-/// is one dot product per particle, not one per pair.
-pub fn fluid_accelerations<K: SmoothingKernel>(
-    sets: &PairSets<'_, K>,
-    terms: &MomentumTerms,
-    out: &mut [Vec3],
-    power: &mut [ForcePower],
-) -> u64 {
-    let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
-    let s2 = sets.support2();
-    out.par_iter_mut()
-        .zip(power.par_iter_mut())
-        .enumerate()
-        .map(|(a, (acc, work))| {
-            let cell = grid.fluid_cell_of[a] as usize;
-            let (pa, va, rho_a, pa_r2) = (&f.pos[a], &f.vel[a], f.rho[a], f.p_over_rho2[a]);
-            let mut pressure = Vec3::zeros();
-            let mut viscous_sum = Vec3::zeros();
-            let mut pairs = 0u64;
-            let mut pair =
-                |rab: Vec3, r2: f64, vab: Vec3, m_b: f64, rho_b: f64, pb_r2: f64, mu: f64| {
-                    let grad = k.grad_factor(r2.sqrt());
-                    let viscous = mu * vab.dot(&rab) / (rho_a * rho_b * (r2 + terms.eta2));
-                    let mg = m_b * grad;
-                    pressure -= rab * (mg * (pa_r2 + pb_r2));
-                    viscous_sum += rab * (mg * viscous);
-                    pairs += 1;
-                };
-            for_each_neighbour(&grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
-                if j != a {
-                    pair(
-                        rab,
-                        r2,
-                        va - f.vel[j],
-                        f.mass[j],
-                        f.rho[j],
-                        f.p_over_rho2[j],
-                        terms.viscous_coefficient,
-                    );
-                }
-            });
-            for_each_neighbour(&grid.fluid_boundary[cell], pa, b.pos, s2, |j, rab, r2| {
-                let mu = terms.wall_viscous_coefficient;
-                pair(rab, r2, *va, b.mass[j], b.rho[j], b.p_over_rho2[j], mu);
-            });
-            *acc = terms.gravity + pressure + viscous_sum;
-            *work = ForcePower {
-                pressure: f.mass[a] * va.dot(&pressure),
-                viscous: f.mass[a] * va.dot(&viscous_sum),
-            };
-            pairs
-        })
-        .sum()
+/// What eq. (4) needs of the other particle b of a pair.
+#[derive(Clone, Copy, Debug)]
+pub struct Neighbour {
+    pub mass: f64,
+    pub rho: f64,
+    /// P_b / rho_b^2.
+    pub p_over_rho2: f64,
+}
+
+/// One fluid particle's running sums of eq. (4) over its neighbours. The
+/// pressure and viscous parts are kept apart so that each one's power is one
+/// dot product per particle, not one per pair.
+#[derive(Clone, Copy, Debug)]
+pub struct MomentumSums {
+    rho_a: f64,
+    p_over_rho2_a: f64,
+    eta2: f64,
+    pressure: Vec3,
+    viscous: Vec3,
+}
+
+impl MomentumSums {
+    /// Adds neighbour b's share: `rab` = r_a - r_b, `r2` = |r_ab|^2, `grad`
+    /// the kernel's F(|r_ab|) (grad_a W_ab = r_ab F), `vab` = v_a - v_b and
+    /// `mu` the pair's viscous coefficient (fluid or wall).
+    #[inline(always)]
+    pub fn add(&mut self, b: Neighbour, rab: &Vec3, r2: f64, grad: f64, vab: &Vec3, mu: f64) {
+        let viscous = mu * vab.dot(rab) / (self.rho_a * b.rho * (r2 + self.eta2));
+        let mg = b.mass * grad;
+        self.pressure -= rab * (mg * (self.p_over_rho2_a + b.p_over_rho2));
+        self.viscous += rab * (mg * viscous);
+    }
+}
+
+impl MomentumTerms {
+    /// Empty sums for a particle of density `rho_a` and P_a / rho_a^2 `p_over_rho2_a`.
+    #[inline(always)]
+    pub fn sums(&self, rho_a: f64, p_over_rho2_a: f64) -> MomentumSums {
+        MomentumSums {
+            rho_a,
+            p_over_rho2_a,
+            eta2: self.eta2,
+            pressure: Vec3::zeros(),
+            viscous: Vec3::zeros(),
+        }
+    }
+
+    /// The acceleration (with gravity) of a particle of mass `m_a` moving at
+    /// `v_a` from its sums, and the power of its pressure and viscous forces.
+    #[inline(always)]
+    pub fn finish(&self, sums: &MomentumSums, m_a: f64, v_a: &Vec3) -> (Vec3, ForcePower) {
+        let acc = self.gravity + sums.pressure + sums.viscous;
+        let power = ForcePower {
+            pressure: m_a * v_a.dot(&sums.pressure),
+            viscous: m_a * v_a.dot(&sums.viscous),
+        };
+        (acc, power)
+    }
 }

@@ -7,10 +7,13 @@
 //! 2. `integrate` (first half): v += dt/2 a, rho += dt/2 drho/dt; x += dt v;
 //! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
-//! 5. `density_rate`: continuity (eq. 3) + optional density diffusion, at the
-//!    predicted state v + dt/2 a, rho + dt/2 drho/dt; pressures from eq. (5)
-//!    (extrapolated and mDBC walls first take theirs from that fluid state);
-//! 6. `forces`: momentum (eq. 4) at the same predicted state;
+//! 5. `wall_density`: at the predicted state v + dt/2 a, rho + dt/2 drho/dt,
+//!    extrapolated and mDBC walls take their density from the fluid, and
+//!    every active wall particle gets its continuity rate (eq. 3); pressures
+//!    from eq. (5);
+//! 6. `fluid_rates`: continuity (eq. 3, with optional density diffusion) and
+//!    momentum (eq. 4) of the fluid at the same predicted state, in one pass
+//!    over each particle's neighbours ([`crate::fluid_rates`]);
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
 //!    back to the start of the step and the failing state is kept for output.
@@ -23,9 +26,10 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
+use crate::fluid_rates::{FluidRatesOut, fluid_rates};
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
-use crate::momentum::{self, ForcePower, MomentumTerms};
+use crate::momentum::{ForcePower, MomentumTerms};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3};
@@ -42,8 +46,10 @@ pub use restart::SimulationState;
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct StageTimes {
     pub neighbour_grid: Duration,
-    pub density_rate: Duration,
-    pub forces: Duration,
+    /// The walls' density: their continuity rate, or mDBC / extrapolation from the fluid.
+    pub wall_density: Duration,
+    /// The fluid's continuity and momentum, one pass.
+    pub fluid_rates: Duration,
     pub integrate: Duration,
     pub diagnostics: Duration,
 }
@@ -53,15 +59,19 @@ impl StageTimes {
     pub fn since(&self, earlier: &StageTimes) -> StageTimes {
         StageTimes {
             neighbour_grid: self.neighbour_grid - earlier.neighbour_grid,
-            density_rate: self.density_rate - earlier.density_rate,
-            forces: self.forces - earlier.forces,
+            wall_density: self.wall_density - earlier.wall_density,
+            fluid_rates: self.fluid_rates - earlier.fluid_rates,
             integrate: self.integrate - earlier.integrate,
             diagnostics: self.diagnostics - earlier.diagnostics,
         }
     }
 
     pub fn total(&self) -> Duration {
-        self.neighbour_grid + self.density_rate + self.forces + self.integrate + self.diagnostics
+        self.neighbour_grid
+            + self.wall_density
+            + self.fluid_rates
+            + self.integrate
+            + self.diagnostics
     }
 }
 
@@ -624,7 +634,7 @@ impl Simulation {
             self.pred.rho_boundary[i] = r;
             self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
         }
-        self.times.density_rate += t.elapsed();
+        self.times.wall_density += t.elapsed();
     }
 
     fn boundary_density_from_fluid<K: SmoothingKernel>(&self, kernel: K) -> Vec<Option<f64>> {
@@ -657,14 +667,13 @@ impl Simulation {
         let p = &self.params;
         let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
         let t = Instant::now();
+        let boundary_rates = continuity::boundary_density_rate(&sets);
+        self.times.wall_density += t.elapsed();
+
+        let t = Instant::now();
         let diffusion = p
             .density_diffusion
             .map(|delta| DensityDiffusion::new(delta, p.h, &p.eos, p.gravity, p.eta2()));
-        continuity::fluid_density_rate(&sets, diffusion.as_ref(), &mut self.rates.drho);
-        let boundary_rates = continuity::boundary_density_rate(&sets);
-        self.times.density_rate += t.elapsed();
-
-        let t = Instant::now();
         let terms = MomentumTerms::new(
             p.gravity,
             p.effective_viscosity(),
@@ -674,17 +683,17 @@ impl Simulation {
         );
         self.force_power
             .resize(self.rates.acc.len(), ForcePower::default());
-        let interactions = momentum::fluid_accelerations(
-            &sets,
-            &terms,
-            &mut self.rates.acc,
-            &mut self.force_power,
-        );
-        self.times.forces += t.elapsed();
+        let out = FluidRatesOut {
+            drho: &mut self.rates.drho,
+            acc: &mut self.rates.acc,
+            power: &mut self.force_power,
+        };
+        let interactions = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
+        self.times.fluid_rates += t.elapsed();
         let t = Instant::now();
         self.rates
             .set_boundary_rates(&self.grid.active_boundary, &boundary_rates);
-        self.times.density_rate += t.elapsed();
+        self.times.wall_density += t.elapsed();
         let t = Instant::now();
         self.energy_rates(&boundary_rates);
         self.times.diagnostics += t.elapsed();
