@@ -88,7 +88,8 @@ pub struct BoundaryParticles {
     /// From each particle to its mirror image across the wall surface, into
     /// the fluid: twice its distance to the surface along the surface's
     /// normal (mDBC's ghost node). Zero where the scene gives none; only
-    /// [`BoundaryModel::ModifiedDynamic`](crate::BoundaryModel) reads it.
+    /// [`BoundaryModel::ModifiedDynamic`](crate::BoundaryModel) reads it, and
+    /// the simulation drops it (empty) under the other models.
     pub ghost: Vec<Vec3>,
 }
 
@@ -129,6 +130,8 @@ impl BoundaryParticles {
         self.pos = order.iter().map(|&i| self.pos[i as usize]).collect();
         self.rho = order.iter().map(|&i| self.rho[i as usize]).collect();
         self.mass = order.iter().map(|&i| self.mass[i as usize]).collect();
-        self.ghost = order.iter().map(|&i| self.ghost[i as usize]).collect();
+        if !self.ghost.is_empty() {
+            self.ghost = order.iter().map(|&i| self.ghost[i as usize]).collect();
+        }
     }
 }

@@ -317,6 +317,10 @@ impl Simulation {
                 ));
             }
         }
+        if params.boundary != BoundaryModel::ModifiedDynamic {
+            // Only mDBC reads the ghost offsets: 24 bytes per boundary particle.
+            boundary.ghost = Vec::new();
+        }
         if let Some(i) = fluid.pos.iter().position(|p| !domain.contains(p)) {
             return Err(SphError::InvalidSetup(format!(
                 "fluid particle {} at {:?} starts outside the domain {:?} .. {:?}",
@@ -579,26 +583,25 @@ impl Simulation {
     fn predict(&mut self, dt: f64) {
         let half = 0.5 * dt;
         let eos = self.params.eos;
-        self.pred.vel = self
-            .fluid
-            .vel
-            .par_iter()
-            .zip(&self.rates.acc)
-            .map(|(v, a)| v + a * half)
-            .collect();
-        self.pred.rho = self
-            .fluid
-            .rho
-            .par_iter()
-            .zip(&self.rates.drho)
-            .map(|(r, d)| r + d * half)
-            .collect();
-        self.pred.p_over_rho2 = self
-            .pred
-            .rho
-            .par_iter()
-            .map(|&r| eos.pressure(r) / (r * r))
-            .collect();
+        let n = self.fluid.len();
+        // Written over last step's buffers: no second copy at the peak.
+        let pred = &mut self.pred;
+        pred.vel.resize(n, Vec3::zeros());
+        pred.rho.resize(n, 0.0);
+        pred.p_over_rho2.resize(n, 0.0);
+        (&mut pred.vel, &mut pred.rho, &mut pred.p_over_rho2)
+            .into_par_iter()
+            .zip((
+                &self.fluid.vel,
+                &self.rates.acc,
+                &self.fluid.rho,
+                &self.rates.drho,
+            ))
+            .for_each(|((v_pred, rho_pred, p_over_rho2), (v, a, rho, drho))| {
+                *v_pred = v + a * half;
+                *rho_pred = rho + drho * half;
+                *p_over_rho2 = eos.pressure(*rho_pred) / (*rho_pred * *rho_pred);
+            });
         if !self.params.boundary.integrates_wall_density() {
             // Set from the predicted fluid by the density-rate stage.
             return;
