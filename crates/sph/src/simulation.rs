@@ -16,7 +16,8 @@
 //!    over each particle's neighbours ([`crate::fluid_rates`]);
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
-//!    back to the start of the step and the failing state is kept for output.
+//!    back to the start of the step (its rates evaluated afresh there) and
+//!    the failing state is kept for output.
 
 use crate::boundary_model::{
     BoundaryModel, extrapolated_boundary_density, modified_dynamic_boundary_density,
@@ -238,14 +239,12 @@ fn pair_sets<'a, K: SmoothingKernel>(
 
 /// State at the start of a step, restored when the step goes unstable. The
 /// boundary densities a step changes are few (the active boundary), so they
-/// are kept as an undo log in the simulation rather than copied whole.
+/// are kept as an undo log in the simulation rather than copied whole. The
+/// rates are not kept (32 bytes per particle): a restored state gets them
+/// evaluated afresh, as a new run's first state does.
 #[derive(Clone, Debug)]
 struct StepBackup {
     fluid: FluidParticles,
-    acc: Vec<Vec3>,
-    drho: Vec<f64>,
-    rated_boundary: Vec<u32>,
-    drho_rated_boundary: Vec<f64>,
     totals: Totals,
 }
 
@@ -375,10 +374,6 @@ impl Simulation {
         self.boundary_undo.clear();
         let backup = StepBackup {
             fluid: self.fluid.clone(),
-            acc: self.rates.acc.clone(),
-            drho: self.rates.drho.clone(),
-            rated_boundary: self.rates.rated_boundary.clone(),
-            drho_rated_boundary: self.rates.rated_boundary_values(),
             totals: self.totals,
         };
         let t = Instant::now();
@@ -443,15 +438,21 @@ impl Simulation {
             for &(i, rho) in self.boundary_undo.iter().rev() {
                 self.boundary.rho[i as usize] = rho;
             }
-            self.rates.acc = backup.acc;
-            self.rates.drho = backup.drho;
-            self.rates
-                .set_boundary_rates(&backup.rated_boundary, &backup.drho_rated_boundary);
             self.totals = backup.totals;
             self.steps -= 1;
             // The restored fluid is already in cell order: this re-sort is the
-            // identity and only rebuilds the grid for it.
+            // identity and only rebuilds the grid for it. Its rates are then
+            // evaluated at that state itself (a zero-length prediction), so
+            // the restored simulation is whole: it can be saved or stepped on.
+            let n = self.fluid.len();
+            self.rates.acc = vec![Vec3::zeros(); n];
+            self.rates.drho = vec![0.0; n];
             self.neighbour_grid();
+            self.predict(0.0);
+            if self.params.boundary.sets_wall_density_from_fluid() {
+                self.set_boundary_density_from_fluid();
+            }
+            self.evaluate_rates();
             return Err(e);
         }
         Ok(StepReport {
@@ -932,6 +933,25 @@ mod tests {
         SchemeParams::for_tests(dx)
     }
 
+    const BLOCK_DX: f64 = 0.05;
+
+    /// A 0.2 x 0.2 x 0.3 m block of water at rho0 (not hydrostatic) in the
+    /// corner of a 0.4 x 0.2 x 0.4 m tank, spacing [`BLOCK_DX`].
+    fn collapsing_block(params: SchemeParams) -> Simulation {
+        let dx = BLOCK_DX;
+        let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
+        let mut fluid = FluidParticles::default();
+        let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
+        fluid.push_lattice(&block, dx, |_| 1000.0);
+        let mut boundary = BoundaryParticles::default();
+        boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
+        let domain = Domain {
+            min: Vec3::new(-0.5, -0.5, -0.5),
+            max: Vec3::new(1.0, 0.7, 1.0),
+        };
+        Simulation::new(params, fluid, boundary, domain, None).unwrap()
+    }
+
     /// A fluid particle sliding over a floor at rest: with the wall viscosity
     /// factor 1 the floor drags it (Cleary's term against a wall at rest),
     /// with 0 it does not (free slip), and the pressure force is the same.
@@ -972,6 +992,51 @@ mod tests {
             "{no_slip:?} {free_slip:?}"
         );
         assert_eq!(p1.pressure, p0.pressure);
+    }
+
+    /// A step that leaves the density band puts the state back as it was
+    /// before the step, bit for bit, keeps the failing state for output, and
+    /// leaves a simulation that steps on (here with the band widened).
+    #[test]
+    fn a_failed_step_restores_the_state_and_the_run_can_go_on() {
+        // Uniform density: the column compresses at the bottom as it falls.
+        let mut sim = collapsing_block(SchemeParams {
+            density_band: (0.999, 1.001),
+            ..test_params(BLOCK_DX)
+        });
+        let mut failed = None;
+        for _ in 0..2000 {
+            let (before, t, steps) = (sim.fluid.clone(), sim.time(), sim.steps());
+            let walls = sim.boundary.rho.clone();
+            if let Err(e) = sim.step(1.0) {
+                failed = Some(e);
+                assert_eq!((sim.time(), sim.steps()), (t, steps));
+                assert_eq!(sim.fluid.pos, before.pos);
+                assert_eq!(sim.fluid.vel, before.vel);
+                assert_eq!(sim.fluid.rho, before.rho);
+                assert_eq!(sim.fluid.id, before.id);
+                assert_eq!(sim.boundary.rho, walls);
+                break;
+            }
+        }
+        let failed = failed.expect("the column leaves a 0.1 % density band");
+        assert!(matches!(failed, SphError::Unstable { .. }), "{failed}");
+        assert!(sim.take_failed_state().is_some());
+        // The restored rates are the restored state's own: with the band
+        // widened, the run goes on.
+        sim.params.density_band = (0.8, 1.25);
+        let steps = sim.steps();
+        for _ in 0..50 {
+            sim.step(1.0).unwrap();
+        }
+        assert_eq!(sim.steps(), steps + 50);
+        assert!(
+            sim.rates
+                .acc
+                .iter()
+                .all(|a| a.iter().all(|x| x.is_finite()))
+        );
+        assert!((sim.mass_now() - sim.mass_initial()).abs() < 1e-12 * sim.mass_initial());
     }
 
     /// Boundary out of the fluid's reach takes no part in a step: a run with
@@ -1026,22 +1091,10 @@ mod tests {
     #[test]
     fn the_energy_budget_closes_for_a_collapsing_block() {
         for model in [BoundaryModel::Dynamic, BoundaryModel::Extrapolated] {
-            let dx = 0.05;
-            let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
-            let mut fluid = FluidParticles::default();
-            let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
-            fluid.push_lattice(&block, dx, |_| 1000.0);
-            let mut boundary = BoundaryParticles::default();
-            boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
-            let domain = Domain {
-                min: Vec3::new(-0.5, -0.5, -0.5),
-                max: Vec3::new(1.0, 0.7, 1.0),
-            };
-            let params = SchemeParams {
+            let mut sim = collapsing_block(SchemeParams {
                 boundary: model,
-                ..test_params(dx)
-            };
-            let mut sim = Simulation::new(params, fluid, boundary, domain, None).unwrap();
+                ..test_params(BLOCK_DX)
+            });
             let start = sim.energy_budget();
             while sim.time() < 0.2 {
                 sim.step(0.2).unwrap();
