@@ -143,15 +143,29 @@ impl OccupiedCells {
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
 /// old index `order[i]`) and the occupied cells of the sorted set.
 pub fn sort_by_cell(lattice: &CellLattice, pos: &[Vec3]) -> (Vec<u32>, OccupiedCells) {
-    let mut keyed: Vec<(u64, u32)> = pos
+    // (key, index) pairs of 8 bytes where the lattice's keys fit in 32 bits
+    // (any domain of fewer than 4e9 cells), 16 otherwise; the order is the same.
+    if lattice.dims.iter().product::<u64>() <= u64::from(u32::MAX) {
+        sort_keyed(pos, |p| lattice.key(lattice.coords(p)) as u32)
+    } else {
+        sort_keyed(pos, |p| lattice.key(lattice.coords(p)))
+    }
+}
+
+fn sort_keyed<K: Ord + Copy + Send + Sync + Into<u64>>(
+    pos: &[Vec3],
+    key: impl Fn(&Vec3) -> K + Sync,
+) -> (Vec<u32>, OccupiedCells) {
+    let mut keyed: Vec<(K, u32)> = pos
         .par_iter()
         .enumerate()
-        .map(|(i, p)| (lattice.key(lattice.coords(p)), i as u32))
+        .map(|(i, p)| (key(p), i as u32))
         .collect();
     keyed.par_sort_unstable();
     let order = keyed.iter().map(|&(_, i)| i).collect();
     let mut cells = OccupiedCells::default();
     for (i, &(k, _)) in keyed.iter().enumerate() {
+        let k = k.into();
         if cells.keys.last() != Some(&k) {
             cells.keys.push(k);
             cells.starts.push(i as u32);

@@ -50,17 +50,21 @@ impl FluidParticles {
         }
     }
 
-    /// Reorders every array by `order` (new index i takes old index order[i]).
-    pub(crate) fn permute(&mut self, order: &[u32]) {
-        fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
-            use rayon::prelude::*;
-            *v = order.par_iter().map(|&i| v[i as usize]).collect();
-        }
-        gather(&mut self.id, order);
-        gather(&mut self.pos, order);
-        gather(&mut self.vel, order);
-        gather(&mut self.rho, order);
-        gather(&mut self.mass, order);
+    /// Reorders every array by `order` (new index i takes old index order[i]),
+    /// gathering through `vectors` and `scalars`: buffers of the same element
+    /// types that are free at the time (the caller's, reused step after step,
+    /// so that reordering allocates nothing but the ids).
+    pub(crate) fn permute(
+        &mut self,
+        order: &[u32],
+        vectors: &mut Vec<Vec3>,
+        scalars: &mut Vec<f64>,
+    ) {
+        gather(&mut self.id, order, &mut Vec::new());
+        gather(&mut self.pos, order, vectors);
+        gather(&mut self.vel, order, vectors);
+        gather(&mut self.rho, order, scalars);
+        gather(&mut self.mass, order, scalars);
     }
 
     /// Keeps the particles for which `keep` is true, in order.
@@ -75,6 +79,15 @@ impl FluidParticles {
         filter(&mut self.rho, keep);
         filter(&mut self.mass, keep);
     }
+}
+
+/// `v` reordered by `order` (new index i takes old index order[i]), built in
+/// `scratch`'s allocation; `scratch` is left holding `v`'s old one.
+pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], scratch: &mut Vec<T>) {
+    use rayon::prelude::*;
+    scratch.clear();
+    scratch.par_extend(order.par_iter().map(|&i| v[i as usize]));
+    std::mem::swap(v, scratch);
 }
 
 /// Fixed boundary particles: they never move, but their density (set by the

@@ -33,7 +33,7 @@ use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
-use crate::particles::{BoundaryParticles, FluidParticles, Vec3};
+use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather};
 use crate::reduce::{max_by, sum_by};
 use crate::time_step::{Limiter, stable_dt};
 use rayon::prelude::*;
@@ -564,15 +564,12 @@ impl Simulation {
     fn neighbour_grid(&mut self) {
         let t = Instant::now();
         let order = self.grid.update_fluid(&self.fluid.pos);
-        self.fluid.permute(&order);
-        self.rates.acc = order
-            .par_iter()
-            .map(|&i| self.rates.acc[i as usize])
-            .collect();
-        self.rates.drho = order
-            .par_iter()
-            .map(|&i| self.rates.drho[i as usize])
-            .collect();
+        // The predicted state is free until `predict`: its buffers carry the
+        // reordering, which then allocates nothing.
+        let (vectors, scalars) = (&mut self.pred.vel, &mut self.pred.rho);
+        self.fluid.permute(&order, vectors, scalars);
+        gather(&mut self.rates.acc, &order, vectors);
+        gather(&mut self.rates.drho, &order, scalars);
         self.times.neighbour_grid += t.elapsed();
     }
 
