@@ -7,7 +7,7 @@
 //! one traversal evaluates both: the neighbour search, r_ab, |r_ab| and
 //! grad_a W_ab are paid once per pair instead of twice. The per-pair terms
 //! live in their own modules ([`continuity::pair_rate`],
-//! [`MomentumSums::add`], [`DensityDiffusion::pair`]); this module only
+//! [`MomentumSums::add`](crate::momentum::MomentumSums::add), [`DensityDiffusion::pair`]); this module only
 //! walks the pairs. Each particle's sums run over its neighbours in the same
 //! order as separate passes would, so fusing changes no result.
 
@@ -15,8 +15,6 @@ use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-#[cfg(doc)]
-use crate::momentum::MomentumSums;
 use crate::momentum::{ForcePower, MomentumTerms, Neighbour};
 use crate::neighbour_grid::for_each_neighbour;
 use crate::particles::Vec3;

@@ -1,5 +1,6 @@
-//! The read-only view of both particle sets that the pair loops
-//! (continuity, momentum) share during one rate evaluation.
+//! The read-only view of both particle sets that the pair loops (the fluid's
+//! rates, the walls' continuity and the wall models) share during one rate
+//! evaluation.
 
 use crate::kernel::SmoothingKernel;
 use crate::neighbour_grid::{NeighbourGrid, for_each_neighbour};

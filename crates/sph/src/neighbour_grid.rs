@@ -145,7 +145,8 @@ impl OccupiedCells {
 pub fn sort_by_cell(lattice: &CellLattice, pos: &[Vec3]) -> (Vec<u32>, OccupiedCells) {
     // (key, index) pairs of 8 bytes where the lattice's keys fit in 32 bits
     // (any domain of fewer than 4e9 cells), 16 otherwise; the order is the same.
-    if lattice.dims.iter().product::<u64>() <= u64::from(u32::MAX) {
+    let cells = lattice.dims.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+    if cells.is_some_and(|n| n <= u64::from(u32::MAX)) {
         sort_keyed(pos, |p| lattice.key(lattice.coords(p)) as u32)
     } else {
         sort_keyed(pos, |p| lattice.key(lattice.coords(p)))
