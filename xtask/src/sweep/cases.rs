@@ -397,13 +397,13 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     let data = ctx.data.ok_or("needs the data bundle")?;
     let started = std::time::Instant::now();
     report.push_str(&format!(
-        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`wendland`: Wendland C2 instead of the seed's cubic spline), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`mdbc`: wall density from a corrected interpolation at each wall particle's mirror image in the fluid, English et al. 2022{}; instead of dynamic boundary particles{}), {}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
+        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`wendland`: Wendland C2 instead of the seed's cubic spline), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`mdbc`: wall density from a corrected interpolation at each wall particle's mirror image in the fluid, English et al. 2022{}; instead of dynamic boundary particles{}){}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
         if ctx.quick { "the middle spacing" } else { "two spacings" },
         if ctx.quick { "" } else { "; `seed`: the seed scheme exactly, also without artificial viscosity" },
         if ctx.quick { "" } else { ", `cfl-0.4`" },
         if ctx.quick { "" } else { "; `extrapolated`: wall pressure extrapolated from the fluid, Adami et al. 2012" },
         if ctx.quick { "" } else { "; `layers-2`, `layers-4`: the number of wall layers instead of the default ceil(2h/dx) = 3" },
-        if ctx.quick { "" } else { ", h/dx (`h-1.5` instead of 1.3), and for the box and SPHERIC the walls' friction (`free-slip`: wall viscosity factor 0 instead of 1; Ritter has no viscosity to remove)" },
+        if ctx.quick { "" } else { ", h/dx (`h-1.5` instead of 1.3) and, for the box and SPHERIC, the walls' friction (`free-slip`: wall viscosity factor 0 instead of 1; Ritter has no viscosity to remove)" },
     ));
 
     // Case 2: the box.
