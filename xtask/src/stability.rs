@@ -87,13 +87,14 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
          the steps) + diffused (density diffusion's elastic power) + removed (outflow, sink); `summary.json` gives each \
          (`energy_*`). Its drift is not zero: the dynamic boundary's clamp at rho0 drops the walls' elastic energy \
          below rho0, and the time integration is exact only to second order in dt.\n\n\
-         Long run: with the shipped scheme (delta preset) the start lattice does not come to rest. A particle-scale \
-         horizontal zig-zag mode in the middle of the column grows (kinetic energy 2.3e-5 J at 1 s, 3.6e-4 J at 8 s); \
-         the same run with density diffusion off decays to 1e-7 J, and halving dt does not change it, so the term \
-         drives it. Switching the term off only in the two fluid layers along the walls (fluid kernel sum < 0.9) \
-         settles it too (2.3e-5 J at 5.5 s), so the driver is the diffusion where the dynamic boundary cuts the \
-         fluid's support; that variant, Fourtakas with the wall particles included, and Antuono's renormalised \
-         gradient are compared in the README (stability section). Not fixed yet: the wall model is the place.\n\n",
+         Long run: with the shipped scheme (delta preset) the start lattice does not come to rest. A checkerboard \
+         shear mode of the lattice (v_x alternating in sign along x and along z, largest at mid depth) grows \
+         (kinetic energy 2.3e-5 J at 1 s, 3.8e-4 J at 8 s, and 1.7e-2 J at 17 s in the full run); the same run with \
+         density diffusion off decays to 1e-7 J, and halving dt does not change it, so the term drives it. \
+         Switching the term off only in the two fluid layers along the walls (fluid kernel sum < 0.9) settles it \
+         too (2.3e-5 J at 5.5 s) but takes the damping from impacts. Not fixed yet: the variants tried (a limited \
+         hydrostatic correction, diffusion into the walls, a Morris-form viscosity, shifting, other kernels and \
+         start lattices, mDBC and extrapolated walls) are in the README (stability section).\n\n",
     );
     Ok(all)
 }

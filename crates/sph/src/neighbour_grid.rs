@@ -5,8 +5,8 @@
 //! spans the whole domain, but only occupied cells are stored: particles are
 //! sorted by cell key `(ix * ny + iy) * nz + iz`, and the occupied keys are kept
 //! in ascending order. The three cells of one (ix, iy) column are consecutive
-//! keys, so a 3x3x3 block is nine contiguous particle ranges, found by binary
-//! search. Nothing here depends on thread scheduling: the sort key is unique
+//! keys, so a 3x3x3 block is nine contiguous particle ranges, found by one
+//! binary search per x and short gallops from there. Nothing here depends on thread scheduling: the sort key is unique
 //! (cell, original index), so the same input gives the same order.
 
 use crate::particles::Vec3;
@@ -89,20 +89,24 @@ impl OccupiedCells {
     }
 
     /// Calls `f(u0, u1)` for each of the (up to nine) columns of the 3x3x3
-    /// block around cell `c` that hold occupied cells `u0..u1`: the three
-    /// cells of a column are consecutive keys, found by one binary search.
+    /// block around cell `c` that hold occupied cells `u0..u1`. The three
+    /// cells of a column are consecutive keys, and the three columns of one
+    /// x follow each other in key order, so one binary search per x finds the
+    /// first column and short gallops from there the rest.
     #[inline]
     fn block_columns(&self, lattice: &CellLattice, c: [u64; 3], mut f: impl FnMut(usize, usize)) {
         let d = lattice.dims;
         let (z0, z1) = (c[2].saturating_sub(1), (c[2] + 1).min(d[2] - 1));
+        let (y0, y1) = (c[1].saturating_sub(1), (c[1] + 1).min(d[1] - 1));
         for x in c[0].saturating_sub(1)..=(c[0] + 1).min(d[0] - 1) {
-            for y in c[1].saturating_sub(1)..=(c[1] + 1).min(d[1] - 1) {
+            let mut u = self.keys.partition_point(|&k| k < lattice.key([x, y0, z0]));
+            for y in y0..=y1 {
                 let lo = lattice.key([x, y, z0]);
                 let hi = lattice.key([x, y, z1]);
-                let u0 = self.keys.partition_point(|&k| k < lo);
-                let u1 = u0 + self.keys[u0..].partition_point(|&k| k <= hi);
-                if u1 > u0 {
-                    f(u0, u1);
+                let u0 = gallop(&self.keys, u, |k| k < lo);
+                u = gallop(&self.keys, u0, |k| k <= hi);
+                if u > u0 {
+                    f(u0, u);
                 }
             }
         }
@@ -138,6 +142,24 @@ impl OccupiedCells {
     ) {
         self.block_columns(lattice, c, |u0, u1| (u0..u1).for_each(|u| f(u as u32)));
     }
+}
+
+/// The first index at or after `from` where `before` turns false (`keys`
+/// is sorted, so `before` is true on a prefix): an exponential then a binary
+/// search, in steps logarithmic in the distance moved rather than in
+/// `keys.len()`.
+#[inline]
+fn gallop(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
+    let mut step = 1;
+    let mut lo = from;
+    let mut hi = from;
+    while hi < keys.len() && before(keys[hi]) {
+        lo = hi + 1;
+        hi = from + step;
+        step *= 2;
+    }
+    let hi = hi.min(keys.len());
+    lo + keys[lo..hi].partition_point(|&k| before(k))
 }
 
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
@@ -297,6 +319,24 @@ impl NeighbourGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gallop_agrees_with_a_binary_search_from_any_start() {
+        // Sorted, with runs of equal keys and gaps.
+        let mut keys: Vec<u64> = (0..300u64).map(|i| i * i % 1000 / 3).collect();
+        keys.sort();
+        for target in [0, 1, 5, 77, 150, 332, 333, 400] {
+            let expected = keys.partition_point(|&k| k < target);
+            for from in 0..=expected {
+                assert_eq!(
+                    gallop(&keys, from, |k| k < target),
+                    expected,
+                    "{target} from {from}"
+                );
+            }
+        }
+        assert_eq!(gallop(&[], 0, |k| k < 3), 0);
+    }
 
     #[test]
     fn finds_exactly_the_brute_force_neighbours() {
