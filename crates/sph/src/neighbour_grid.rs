@@ -6,8 +6,9 @@
 //! sorted by cell key `(ix * ny + iy) * nz + iz`, and the occupied keys are kept
 //! in ascending order. The three cells of one (ix, iy) column are consecutive
 //! keys, so a 3x3x3 block is nine contiguous particle ranges, found by one
-//! binary search per x and short gallops from there. Nothing here depends on thread scheduling: the sort key is unique
-//! (cell, original index), so the same input gives the same order.
+//! binary search per x and short gallops from there. Nothing here depends on
+//! thread scheduling: the sort key is unique (cell, original index), so the
+//! same input gives the same order.
 
 use crate::particles::Vec3;
 use rayon::prelude::*;
