@@ -7,9 +7,10 @@
 //! one traversal evaluates both: the neighbour search, r_ab, |r_ab| and
 //! grad_a W_ab are paid once per pair instead of twice. The per-pair terms
 //! live in their own modules ([`continuity::pair_rate`],
-//! [`MomentumSums::add`](crate::momentum::MomentumSums::add), [`DensityDiffusion::pair`]); this module only
-//! walks the pairs. Each particle's sums run over its neighbours in the same
-//! order as separate passes would, so fusing changes no result.
+//! [`MomentumSums::add`](crate::momentum::MomentumSums::add),
+//! [`DensityDiffusion::pair`]); this module only walks the pairs. Each
+//! particle's sums run over its neighbours in the same order as separate
+//! passes would, so fusing changes no result.
 
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
