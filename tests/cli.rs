@@ -563,3 +563,42 @@ fn a_full_disk_or_an_unwritable_output_directory_is_a_clear_error() {
     assert!(err.contains("/proc/self/dambreak-out"), "{err}");
     assert!(err.contains("cannot create the output directory"), "{err}");
 }
+
+/// `check` warns about a kernel and h/dx that do not hold the start lattice
+/// under pressure while density diffusion is on (the cubic spline at any
+/// h/dx), and says nothing for the shipped scheme or the seed's, which has
+/// no diffusion.
+#[test]
+fn check_warns_about_a_kernel_that_lets_the_lattice_drift() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), SMALL);
+    let warnings = |extra: &[&str]| -> Vec<String> {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_dambreak"))
+            .args(["check", case.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        report["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_str().unwrap().to_string())
+            .collect()
+    };
+    let lattice = |w: &[String]| {
+        w.iter()
+            .any(|w| w.contains("does not hold the start lattice"))
+    };
+    assert!(!lattice(&warnings(&[])), "{:?}", warnings(&[]));
+    assert!(!lattice(&warnings(&["--set", "preset=seed"])));
+    let cubic = warnings(&[
+        "--set",
+        "scheme.kernel=CubicSpline",
+        "--set",
+        "scheme.h_over_dx=1.3",
+    ]);
+    assert!(lattice(&cubic), "{cubic:?}");
+    assert!(cubic.iter().any(|w| w.contains("h/dx = 1.3 ")), "{cubic:?}");
+}

@@ -37,6 +37,44 @@ fn tank_at_rest_stays_hydrostatic() {
     assert!(drift.abs() < 1e-6, "energy budget drift {drift:e} of m g H");
     assert!(s["energy_dissipated_j"].as_f64().unwrap() >= 0.0);
 
+    // No growing motion: density diffusion lets a lattice that its kernel does
+    // not hold under pressure drift (dambreak_sph::lattice_stability). The
+    // kinetic energy of the last frame must not exceed that at 1 s, after the
+    // start lattice's release (cubic spline at h/dx 1.3: 2.3e-5 J at 1 s,
+    // 1.8e-4 J at 5.5 s; Wendland C2 at 1.42: 6.5e-5 J, then 2.0e-5 J).
+    let kinetic = |name: &str| {
+        let (_, rows) = common::read_csv(&out.path().join("frames").join(name));
+        let mass = rho0 * dx.powi(3);
+        rows.iter()
+            .map(|r| 0.5 * mass * (r[3] * r[3] + r[4] * r[4] + r[5] * r[5]))
+            .sum::<f64>()
+    };
+    let frames: Vec<(f64, String)> = std::fs::read_to_string(out.path().join("frames/index.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[1].parse().unwrap(), f[2].to_string())
+        })
+        .collect();
+    let at_1s = frames
+        .iter()
+        .min_by(|a, b| (a.0 - 1.0).abs().total_cmp(&(b.0 - 1.0).abs()))
+        .unwrap();
+    let end = frames.last().unwrap();
+    let (early, late) = (kinetic(&at_1s.1), kinetic(&end.1));
+    eprintln!(
+        "kinetic energy {early:.2e} J at t = {:.2} s, {late:.2e} J at t = {:.2} s",
+        at_1s.0, end.0
+    );
+    assert!(
+        late <= early,
+        "the tank's kinetic energy grew from {early:.2e} J at {:.2} s to {late:.2e} J at {:.2} s",
+        at_1s.0,
+        end.0
+    );
+
     // The last frame: mean pressure of each lattice layer against rho0 g d,
     // with d measured from the free surface half a spacing above the top layer.
     let index = std::fs::read_to_string(out.path().join("frames/index.csv")).unwrap();

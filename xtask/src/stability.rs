@@ -87,14 +87,13 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
          the steps) + diffused (density diffusion's elastic power) + removed (outflow, sink); `summary.json` gives each \
          (`energy_*`). Its drift is not zero: the dynamic boundary's clamp at rho0 drops the walls' elastic energy \
          below rho0, and the time integration is exact only to second order in dt.\n\n\
-         Long run: with the shipped scheme (delta preset) the start lattice does not come to rest. A checkerboard \
-         shear mode of the lattice (v_x alternating in sign along x and along z, largest at mid depth) grows \
-         (kinetic energy 2.3e-5 J at 1 s, 3.8e-4 J at 8 s, and 1.7e-2 J at 17 s in the full run); the same run with \
-         density diffusion off decays to 1e-7 J, and halving dt does not change it, so the term drives it. \
-         Switching the term off only in the two fluid layers along the walls (fluid kernel sum < 0.9) settles it \
-         too (2.3e-5 J at 5.5 s) but takes the damping from impacts. Not fixed yet: the variants tried (a limited \
-         hydrostatic correction, diffusion into the walls, a Morris-form viscosity, shifting, other kernels and \
-         start lattices, mDBC and extrapolated walls) are in the README (stability section).\n\n",
+         Long run: density diffusion relaxes the density perturbation of any slow displacement of the particles, so \
+         over a long run only the pairs' pressure holds the start lattice, and whether it does depends on the kernel's \
+         shape at the lattice distances (`dambreak_sph::lattice_stability`, a linear analysis over all displacement \
+         waves). The seed's cubic spline holds it at no h/dx: at its h/dx = 1.3 a wave with neighbours moving in \
+         opposite directions grows, and the tank's kinetic energy went from 2.3e-5 J at 1 s to 1.7e-2 J at 17 s over \
+         the full run (without diffusion it decays). Wendland C2 holds it for h/dx 1.39-1.46; the delta preset uses \
+         1.42, at which the full run's kinetic energy stays below 7.1e-5 J (an episode at 27 s) and is 1.6e-6 J at 32 s.\n\n",
     );
     Ok(all)
 }

@@ -586,7 +586,7 @@ mod tests {
             "base 0.1",
             "base 0.0667",
             "base 0.05*",
-            "wendland 0.0667",
+            "cubic 0.0667",
             "no-diffusion 0.0667",
             "cfl-0.3 0.0667",
             "layers-2 0.0667",

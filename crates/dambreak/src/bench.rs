@@ -64,14 +64,17 @@ pub fn spacing_for(particles: usize) -> f64 {
     (COLUMN.0 * COLUMN.1 * COLUMN.2 / particles as f64).cbrt()
 }
 
-/// The benchmark scene as a case file's text.
+/// The benchmark scene as a case file's text. The kernel is pinned to the
+/// cubic spline (the `delta` preset's is Wendland C2 at h/dx 1.42) so that the
+/// throughput at a given h/dx stays comparable from release to release; the
+/// performance targets are quoted at h/dx = 1.3.
 fn case_text(dx: f64, h_over_dx: f64) -> String {
     format!(
         "Case(
     name: \"bench\",
     description: \"dambreak bench: 3D dam break, {t0} x {t1} x {t2} m tank, {c0} x {c1} x {c2} m column\",
     preset: delta,
-    scheme: (h_over_dx: {h_over_dx}),
+    scheme: (kernel: CubicSpline, h_over_dx: {h_over_dx}),
     scene: tank((
         spacing_m: {dx},
         interior_min: (0.0, 0.0, 0.0),

@@ -118,6 +118,7 @@ pub fn run(case: &Case, case_file: &Path) -> Result<String, String> {
         .as_ref()
         .map(|t| t.warnings())
         .unwrap_or_default();
+    warnings.extend(scene::scheme_warnings(case));
     if let Some((have, source)) = available.filter(|a| memory > a.0 as f64) {
         warnings.push(format!(
             "the run needs about {:.2} GB, more than the {:.2} GB available ({source}): `run` will refuse it unless --force",

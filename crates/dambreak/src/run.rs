@@ -564,6 +564,9 @@ fn drive(
     for w in terrain_report.iter().flat_map(|t| t.warnings()) {
         tracing::warn!("{w}");
     }
+    for w in crate::scene::scheme_warnings(case) {
+        tracing::warn!("{w}");
+    }
     let fluid_particles = built.fluid.len();
     let boundary_particles = built.boundary.len();
     let mut sim = built

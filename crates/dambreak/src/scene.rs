@@ -96,8 +96,8 @@ pub fn sound_speed(case: &Case, drop_height: f64) -> Result<f64, String> {
 pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
     let eos = Tait::new(case.fluid.density_kg_m3, sound_speed, case.fluid.gamma);
     SchemeParams {
-        kernel: case.scheme.kernel,
-        h: case.scheme.h_over_dx * dx,
+        kernel: case.kernel(),
+        h: case.h_over_dx() * dx,
         eos,
         viscosity: case.fluid.viscosity_pa_s,
         artificial_viscosity: case.artificial_viscosity(),
@@ -112,6 +112,28 @@ pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
     }
 }
 
+/// What a user should know about a case's scheme before running it: with
+/// density diffusion on, a kernel and h/dx that do not hold the start lattice
+/// under pressure let water at rest drift (`dambreak_sph::lattice_stability`).
+pub fn scheme_warnings(case: &Case) -> Vec<String> {
+    let (kernel, h_over_dx) = (case.kernel(), case.h_over_dx());
+    let lattice = dambreak_sph::lattice_stability::simple_cubic_lattice(kernel, h_over_dx);
+    if case.density_diffusion().is_none() || lattice.is_stable() {
+        return Vec::new();
+    }
+    let k = lattice.wave_vector;
+    vec![format!(
+        "scheme: the {kernel:?} kernel at h/dx = {h_over_dx} does not hold the start lattice under pressure \
+         (a displacement wave at k = ({:.2}, {:.2}, {:.2}) pi/dx grows, at {:.2} % of the lattice's stiffness); \
+         with density diffusion on, water at rest will not stay at rest over a long run. \
+         WendlandC2 at h/dx 1.40-1.46 holds it (the delta preset uses 1.42)",
+        k.x,
+        k.y,
+        k.z,
+        100.0 * lattice.growth
+    )]
+}
+
 /// The lattice fitted to [lo, hi] (validated: within setup::MAX_STRETCH of dx).
 fn fitted(lo: Vec3, hi: Vec3, dx: f64, what: &str) -> Result<setup::FittedLattice, String> {
     setup::FittedLattice::new(lo, hi, dx)
@@ -122,7 +144,7 @@ fn fitted(lo: Vec3, hi: Vec3, dx: f64, what: &str) -> Result<setup::FittedLattic
 fn tank_layers(case: &Case, tank: &Tank) -> usize {
     let dx = tank.spacing_m;
     tank.boundary_layers
-        .unwrap_or_else(|| setup::layers_for_support(2.0 * case.scheme.h_over_dx * dx, dx))
+        .unwrap_or_else(|| setup::layers_for_support(2.0 * case.h_over_dx() * dx, dx))
 }
 
 /// (fluid, boundary) particles a scene will have, counted without building it

@@ -176,7 +176,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
     let dem = load_dem(t, case_file)?;
     let dx = t.spacing_m;
     let dxb = t.boundary_spacing_m.unwrap_or(dx);
-    let h = case.scheme.h_over_dx * dx;
+    let h = case.h_over_dx() * dx;
     let layers = t
         .boundary_layers
         .unwrap_or_else(|| setup::layers_for_support(2.0 * h, dxb));

@@ -113,7 +113,11 @@ fn default_gravity() -> Triple {
 pub enum Preset {
     /// The seed paper's scheme exactly: eqs. (1)-(6), no density diffusion.
     Seed,
-    /// The seed's scheme plus density diffusion (Fourtakas et al. 2019, delta = 0.1).
+    /// The seed's scheme plus density diffusion (Fourtakas et al. 2019, delta =
+    /// 0.1) and artificial viscosity alpha = 0.01, with the Wendland C2 kernel
+    /// at h/dx = 1.42: with diffusion the start lattice needs a kernel that
+    /// holds it under pressure, which the cubic spline does at no h/dx
+    /// (`dambreak_sph::lattice_stability`).
     #[default]
     Delta,
 }
@@ -132,6 +136,24 @@ impl Preset {
         match self {
             Preset::Seed => None,
             Preset::Delta => Some(0.1),
+        }
+    }
+
+    /// The kernel of this preset: the seed's cubic spline, or Wendland C2.
+    pub fn kernel(self) -> KernelKind {
+        match self {
+            Preset::Seed => KernelKind::CubicSpline,
+            Preset::Delta => KernelKind::WendlandC2,
+        }
+    }
+
+    /// h / dx of this preset: the seed's 1.3 (its 13 m smoothing length over
+    /// 10 m boundary spacing), or the middle of the window 1.39-1.46 in which
+    /// Wendland C2 holds the simple cubic lattice under pressure.
+    pub fn h_over_dx(self) -> f64 {
+        match self {
+            Preset::Seed => 1.3,
+            Preset::Delta => 1.42,
         }
     }
 }
@@ -179,10 +201,11 @@ pub enum SoundSpeed {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scheme {
-    /// Default `CubicSpline` (the seed's C2 spline); or `WendlandC2`.
-    pub kernel: KernelKind,
-    /// h / dx. Default 1.3.
-    pub h_over_dx: f64,
+    /// `CubicSpline` (the seed's C2 spline) or `WendlandC2`; `None` takes the
+    /// preset's (seed: cubic spline, delta: Wendland C2).
+    pub kernel: Option<KernelKind>,
+    /// h / dx; `None` takes the preset's (seed: 1.3, delta: 1.42).
+    pub h_over_dx: Option<f64>,
     /// delta of the density diffusion term; `None` takes the preset's (seed: off,
     /// delta: 0.1); 0 turns it off.
     pub density_diffusion: Option<f64>,
@@ -209,8 +232,8 @@ pub struct Scheme {
 impl Default for Scheme {
     fn default() -> Self {
         Self {
-            kernel: KernelKind::CubicSpline,
-            h_over_dx: 1.3,
+            kernel: None,
+            h_over_dx: None,
             density_diffusion: None,
             artificial_viscosity: None,
             xi: dambreak_sph::CLEARY_XI_3D,
@@ -687,12 +710,14 @@ impl Case {
             SoundSpeed::DropHeight(v) => positive("fluid.sound_speed", v)?,
         }
         let s = &self.scheme;
-        if !(s.h_over_dx.is_finite() && (1.0..=3.0).contains(&s.h_over_dx)) {
-            return bad(
-                "scheme.h_over_dx",
-                s.h_over_dx.to_string(),
-                "a number in [1, 3] (1.3 is usual)",
-            );
+        if let Some(h) = s.h_over_dx {
+            if !(h.is_finite() && (1.0..=3.0).contains(&h)) {
+                return bad(
+                    "scheme.h_over_dx",
+                    h.to_string(),
+                    "a number in [1, 3] (1.3 is usual for the cubic spline, 1.42 for Wendland C2)",
+                );
+            }
         }
         if let Some(d) = s.density_diffusion {
             if !(d.is_finite() && (0.0..=1.0).contains(&d)) {
@@ -775,6 +800,18 @@ impl Case {
         self.scheme
             .artificial_viscosity
             .unwrap_or_else(|| self.preset.artificial_viscosity())
+    }
+
+    /// The scheme's kernel after applying the preset.
+    pub fn kernel(&self) -> KernelKind {
+        self.scheme.kernel.unwrap_or_else(|| self.preset.kernel())
+    }
+
+    /// The scheme's h / dx after applying the preset.
+    pub fn h_over_dx(&self) -> f64 {
+        self.scheme
+            .h_over_dx
+            .unwrap_or_else(|| self.preset.h_over_dx())
     }
 
     /// The scheme's density diffusion after applying the preset (None: off).

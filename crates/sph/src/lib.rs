@@ -42,6 +42,7 @@ mod error;
 pub mod fluid_rates;
 pub mod interaction;
 pub mod kernel;
+pub mod lattice_stability;
 pub mod momentum;
 pub mod neighbour_grid;
 pub mod params;

@@ -29,7 +29,11 @@ const RITTER_MIN_ORDER: f64 = 0.0;
 type Opt = (&'static str, &'static [&'static str], bool);
 
 const BOX_OPTIONS: &[Opt] = &[
-    ("wendland", &["scheme.kernel=WendlandC2"], false),
+    (
+        "cubic",
+        &["scheme.kernel=CubicSpline", "scheme.h_over_dx=1.3"],
+        false,
+    ),
     ("no-diffusion", &["scheme.density_diffusion=0.0"], false),
     ("cfl-0.3", &["time_step.acoustic=0.3"], false),
     ("mdbc", &["scheme.boundary=modified_dynamic"], false),
@@ -44,7 +48,11 @@ const BOX_OPTIONS: &[Opt] = &[
 
 // Ritter's preset has no artificial viscosity, so "seed" is "no-diffusion".
 const RITTER_OPTIONS: &[Opt] = &[
-    ("wendland", &["scheme.kernel=WendlandC2"], false),
+    (
+        "cubic",
+        &["scheme.kernel=CubicSpline", "scheme.h_over_dx=1.3"],
+        false,
+    ),
     ("no-diffusion", &["scheme.density_diffusion=0.0"], false),
     ("cfl-0.3", &["time_step.acoustic=0.3"], false),
     ("mdbc", &["scheme.boundary=modified_dynamic"], false),
@@ -397,13 +405,13 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     let data = ctx.data.ok_or("needs the data bundle")?;
     let started = std::time::Instant::now();
     report.push_str(&format!(
-        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`wendland`: Wendland C2 instead of the seed's cubic spline), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`mdbc`: wall density from a corrected interpolation at each wall particle's mirror image in the fluid, English et al. 2022{}; instead of dynamic boundary particles{}){}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
+        "## sweep: run time against error\n\nEach case is run over particle spacings (the shipped scheme, \"base\") and, at {}, over the scheme options that matter: kernel (`cubic`: the seed's cubic spline at its h/dx = 1.3 instead of Wendland C2 at 1.42), density diffusion off (`no-diffusion`: delta = 0 instead of 0.1{}), the acoustic time-step factor (`cfl-0.3`{}: instead of 0.2) and the boundary model (`mdbc`: wall density from a corrected interpolation at each wall particle's mirror image in the fluid, English et al. 2022{}; instead of dynamic boundary particles{}){}. Wall time and steps are from each run's summary, particle-steps = fluid particles x steps, CPU time is user + system over all threads (the cost without the machine's other load; wall times on a shared machine vary by tens of per cent). Pareto-best: no other setting has both less wall time and less error.\n\n",
         if ctx.quick { "the middle spacing" } else { "two spacings" },
         if ctx.quick { "" } else { "; `seed`: the seed scheme exactly, also without artificial viscosity" },
         if ctx.quick { "" } else { ", `cfl-0.4`" },
         if ctx.quick { "" } else { "; `extrapolated`: wall pressure extrapolated from the fluid, Adami et al. 2012" },
         if ctx.quick { "" } else { "; `layers-2`, `layers-4`: the number of wall layers instead of the default ceil(2h/dx) = 3" },
-        if ctx.quick { "" } else { ", h/dx (`h-1.5` instead of 1.3) and, for the box and SPHERIC, the walls' friction (`free-slip`: wall viscosity factor 0 instead of 1; Ritter has no viscosity to remove)" },
+        if ctx.quick { "" } else { ", h/dx (`h-1.5` instead of 1.42; Wendland C2 no longer holds the start lattice there) and, for the box and SPHERIC, the walls' friction (`free-slip`: wall viscosity factor 0 instead of 1; Ritter has no viscosity to remove)" },
     ));
 
     // Case 2: the box.
@@ -527,7 +535,11 @@ const SPHERIC_UNTIL: f64 = 0.55;
 /// `xtask/src/spheric.rs`: 0.05 m quick, 0.025 m full.
 const SPHERIC_SHIPPED_DX: &[f64] = &[0.025];
 const SPHERIC_OPTIONS: &[Opt] = &[
-    ("wendland", &["scheme.kernel=WendlandC2"], true),
+    (
+        "cubic",
+        &["scheme.kernel=CubicSpline", "scheme.h_over_dx=1.3"],
+        true,
+    ),
     ("no-diffusion", &["scheme.density_diffusion=0.0"], true),
     ("cfl-0.3", &["time_step.acoustic=0.3"], true),
     ("no-alpha", &["scheme.artificial_viscosity=0.0"], true),
@@ -632,7 +644,7 @@ fn shipped_note(rows_box: &[Row], rows_rt: &[Row]) -> String {
     let layers = pairs("layers-2");
     if !layers.is_empty() && layers.iter().all(|(r, b)| same_result(r, b)) {
         found.push(format!(
-            "2 wall layers give the same result as 3 to 6 digits in both cases (CPU {}): at h/dx = 1.3 the third layer, 3 dx from a fluid particle resting dx/2 above the wall, lies outside the 2h = 2.6 dx support and matters only to a particle within 0.1 dx of the wall; the default ceil(2h/dx) keeps it as a margin (and follows h/dx when that is raised)",
+            "2 wall layers give the same result as 3 to 6 digits in both cases (CPU {}): at h/dx = 1.42 the third layer, 3 dx from a fluid particle resting dx/2 above the wall, lies outside the 2h = 2.84 dx support and matters only to a particle within 0.34 dx of the wall; the default ceil(2h/dx) keeps it as a margin (and follows h/dx when that is raised)",
             layers
                 .iter()
                 .map(|(r, b)| format!("{:+.0} %", (r.cpu_s / b.cpu_s - 1.0) * 100.0))
@@ -683,12 +695,12 @@ fn shipped_note(rows_box: &[Row], rows_rt: &[Row]) -> String {
                 .join(", ")
         ))
     };
-    found.extend(describe("wendland", "the Wendland kernel"));
+    found.extend(describe("cubic", "the cubic spline at h/dx 1.3"));
     found.extend(describe("extrapolated", "extrapolated wall pressure"));
     found.extend(describe("mdbc", "mDBC walls"));
     found.extend(describe("no-diffusion", "without density diffusion"));
     format!(
-        "### What the shipped cases use\n\nThe box and Ritter cases (and `cases/spheric-test2.ron` at dx = 0.04 m, validated at 0.05 m quick and 0.025 m full) use the `delta` preset: the seed's cubic spline kernel, density diffusion delta = 0.1 (Fourtakas et al. 2019), acoustic time-step factor 0.2, dynamic boundary particles with ceil(2h/dx) = 3 layers, h/dx = 1.3; the box also has artificial viscosity alpha = 0.01, Ritter none (its flow is meant to be frictionless). The box runs at dx = 0.05 m, Ritter at 0.02 m (quick) and 0.01 m (full). Why: the cubic spline is the seed paper's kernel (the scheme under test, so it stays the default whichever kernel wins here); density diffusion keeps the thinning Ritter flow inside the density band (without it the seed scheme stops at t = 0.9 s, `cases/ritter.ron`); the spacings are what the quick validation can afford. In this sweep: box {}; Ritter {}.\n\nFindings: {}.\n\n",
+        "### What the shipped cases use\n\nThe box and Ritter cases (and `cases/spheric-test2.ron` at dx = 0.04 m, validated at 0.05 m quick and 0.025 m full) use the `delta` preset: the Wendland C2 kernel at h/dx = 1.42, density diffusion delta = 0.1 (Fourtakas et al. 2019), acoustic time-step factor 0.2, dynamic boundary particles with ceil(2h/dx) = 3 layers; the box also has artificial viscosity alpha = 0.01, Ritter none (its flow is meant to be frictionless). The box runs at dx = 0.05 m, Ritter at 0.02 m (quick) and 0.01 m (full). Why: with density diffusion on, the kernel must hold the simple cubic start lattice under pressure, which the seed's cubic spline does at no h/dx and Wendland C2 does for h/dx 1.39-1.46 (`dambreak_sph::lattice_stability`; with the cubic spline the hydrostatic tank's kinetic energy grows without bound, see the stability case), so the kernel is not chosen by this sweep's errors; density diffusion keeps the thinning Ritter flow inside the density band (without it the seed scheme stops at t = 0.9 s, `cases/ritter.ron`); the spacings are what the quick validation can afford. In this sweep: box {}; Ritter {}.\n\nFindings: {}.\n\n",
         verdict(rows_box),
         verdict(rows_rt),
         found.join("; ")
