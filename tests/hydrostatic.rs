@@ -77,16 +77,7 @@ fn tank_at_rest_stays_hydrostatic() {
 
     // The last frame: mean pressure of each lattice layer against rho0 g d,
     // with d measured from the free surface half a spacing above the top layer.
-    let index = std::fs::read_to_string(out.path().join("frames/index.csv")).unwrap();
-    let last = index
-        .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .nth(2)
-        .unwrap()
-        .to_string();
-    let (header, rows) = common::read_csv(&out.path().join("frames").join(last));
+    let (header, rows) = common::read_csv(&out.path().join("frames").join(&end.1));
     assert_eq!(header, ["x", "y", "z", "vx", "vy", "vz", "rho", "p"]);
     let layer = |z: f64| (z / dx).floor() as i64;
     let top = rows.iter().map(|r| layer(r[2])).max().unwrap();

@@ -643,6 +643,21 @@ impl Fields<'_> {
             self.bad(field, v.to_string(), "a finite number > 0")
         }
     }
+    /// An optional number that, when given, must lie in `range`.
+    fn optional_in(
+        &self,
+        field: &str,
+        v: Option<f64>,
+        range: std::ops::RangeInclusive<f64>,
+        expected: &str,
+    ) -> Result<(), CaseError> {
+        match v {
+            Some(v) if !(v.is_finite() && range.contains(&v)) => {
+                self.bad(field, v.to_string(), expected)
+            }
+            _ => Ok(()),
+        }
+    }
     fn finite(&self, field: &str, v: f64) -> Result<(), CaseError> {
         if v.is_finite() {
             Ok(())
@@ -710,33 +725,24 @@ impl Case {
             SoundSpeed::DropHeight(v) => positive("fluid.sound_speed", v)?,
         }
         let s = &self.scheme;
-        if let Some(h) = s.h_over_dx {
-            if !(h.is_finite() && (1.0..=3.0).contains(&h)) {
-                return bad(
-                    "scheme.h_over_dx",
-                    h.to_string(),
-                    "a number in [1, 3] (1.3 is usual for the cubic spline, 1.42 for Wendland C2)",
-                );
-            }
-        }
-        if let Some(d) = s.density_diffusion {
-            if !(d.is_finite() && (0.0..=1.0).contains(&d)) {
-                return bad(
-                    "scheme.density_diffusion",
-                    d.to_string(),
-                    "a number in [0, 1] (0.1 is usual)",
-                );
-            }
-        }
-        if let Some(a) = s.artificial_viscosity {
-            if !(a.is_finite() && (0.0..=1.0).contains(&a)) {
-                return bad(
-                    "scheme.artificial_viscosity",
-                    a.to_string(),
-                    "a number in [0, 1] (0.01 is usual)",
-                );
-            }
-        }
+        fields.optional_in(
+            "scheme.h_over_dx",
+            s.h_over_dx,
+            1.0..=3.0,
+            "a number in [1, 3] (1.3 is usual for the cubic spline, 1.42 for Wendland C2)",
+        )?;
+        fields.optional_in(
+            "scheme.density_diffusion",
+            s.density_diffusion,
+            0.0..=1.0,
+            "a number in [0, 1] (0.1 is usual)",
+        )?;
+        fields.optional_in(
+            "scheme.artificial_viscosity",
+            s.artificial_viscosity,
+            0.0..=1.0,
+            "a number in [0, 1] (0.01 is usual)",
+        )?;
         positive("scheme.xi", s.xi)?;
         if !(s.wall_viscosity_factor.is_finite() && s.wall_viscosity_factor >= 0.0) {
             return bad(
