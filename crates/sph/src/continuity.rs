@@ -6,13 +6,15 @@
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::particles::Vec3;
+use crate::simd::Real;
+use nalgebra::Vector3;
 
 /// Neighbour b's share of d rho_a / dt: m_b v_ab . grad_a W_ab, with
 /// `grad` the kernel's F(|r_ab|) (grad_a W_ab = r_ab F). The fluid's sum over
-/// its neighbours is taken in [`crate::fluid_rates`], together with momentum.
+/// its neighbours is taken in [`crate::fluid_rates`], together with momentum,
+/// four pairs at a time.
 #[inline(always)]
-pub fn pair_rate(mass_b: f64, vab: &Vec3, rab: &Vec3, grad: f64) -> f64 {
+pub fn pair_rate<R: Real>(mass_b: R, vab: &Vector3<R>, rab: &Vector3<R>, grad: R) -> R {
     mass_b * vab.dot(rab) * grad
 }
 

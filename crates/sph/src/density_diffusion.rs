@@ -27,6 +27,8 @@
 
 use crate::equation_of_state::Tait;
 use crate::particles::Vec3;
+use crate::simd::{Real, splat3};
+use nalgebra::Vector3;
 
 /// Constants of the diffusion term for one run.
 #[derive(Clone, Copy, Debug)]
@@ -56,25 +58,28 @@ impl DensityDiffusion {
     /// rho_b^H - rho_a^H, the hydrostatic density difference of the pair
     /// under the equation of state (module docs).
     #[inline(always)]
-    pub fn hydrostatic_difference(&self, rho_a: f64, rho_b: f64, rab: &Vec3) -> f64 {
-        let mean = 0.5 * (rho_a + rho_b) * self.inv_rho0;
-        -self.hydrostatic.dot(rab) * powi_inline(mean, self.exponent)
+    pub fn hydrostatic_difference<R: Real>(&self, rho_a: R, rho_b: R, rab: &Vector3<R>) -> R {
+        let mean = R::splat(0.5) * (rho_a + rho_b) * R::splat(self.inv_rho0);
+        -splat3::<R>(&self.hydrostatic).dot(rab) * powi_inline(mean, self.exponent)
     }
 
-    /// The contribution of fluid neighbour b to d rho_a / dt. `grad_factor` is
-    /// F with grad_a W_ab = r_ab F.
+    /// The contribution of fluid neighbour b to d rho_a / dt (one pair, or a
+    /// batch of pairs lane by lane). `grad_factor` is F with
+    /// grad_a W_ab = r_ab F.
     #[inline(always)]
-    pub fn pair(
+    pub fn pair<R: Real>(
         &self,
-        rho_a: f64,
-        rho_b: f64,
-        mass_b: f64,
-        rab: &Vec3,
-        r2: f64,
-        grad_factor: f64,
-    ) -> f64 {
+        rho_a: R,
+        rho_b: R,
+        mass_b: R,
+        rab: &Vector3<R>,
+        r2: R,
+        grad_factor: R,
+    ) -> R {
         let dynamic_difference = (rho_b - rho_a) - self.hydrostatic_difference(rho_a, rho_b, rab);
-        -self.coefficient * dynamic_difference * r2 * grad_factor / (r2 + self.eta2) * mass_b
+        -R::splat(self.coefficient) * dynamic_difference * r2 * grad_factor
+            / (r2 + R::splat(self.eta2))
+            * mass_b
             / rho_b
     }
 }
@@ -82,11 +87,12 @@ impl DensityDiffusion {
 /// x^n by the same square-and-multiply sequence as `f64::powi` (the
 /// compiler's `__powidf2`: the result is bit for bit the same), but inlined:
 /// with the exponent a run-time value, `powi` is a function call in the
-/// innermost pair loop.
+/// innermost pair loop. The exponent is the same for every lane, so the
+/// loop's branches are too.
 #[inline(always)]
-fn powi_inline(mut x: f64, n: i32) -> f64 {
+fn powi_inline<R: Real>(mut x: R, n: i32) -> R {
     let mut bits = n.unsigned_abs();
-    let mut product = 1.0;
+    let mut product = R::splat(1.0);
     loop {
         if bits & 1 != 0 {
             product *= x;
@@ -97,7 +103,11 @@ fn powi_inline(mut x: f64, n: i32) -> f64 {
         }
         x *= x;
     }
-    if n < 0 { 1.0 / product } else { product }
+    if n < 0 {
+        R::splat(1.0) / product
+    } else {
+        product
+    }
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 //! `grad_a W_ab = r_ab * F(r)` with `F(r) = (dW/dr) / r`, which stays finite at
 //! r = 0, so [`SmoothingKernel::grad_factor`] returns F directly.
 
+use crate::simd::Real;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -26,8 +27,9 @@ pub trait SmoothingKernel: Copy + Send + Sync {
     fn h(&self) -> f64;
     /// Kernel value W(r).
     fn w(&self, r: f64) -> f64;
-    /// (dW/dr) / r, so that grad_a W_ab = r_ab * grad_factor(|r_ab|).
-    fn grad_factor(&self, r: f64) -> f64;
+    /// (dW/dr) / r, so that grad_a W_ab = r_ab * grad_factor(|r_ab|); for
+    /// one pair (`f64`) or for a batch of pairs lane by lane ([`Real`]).
+    fn grad_factor<R: Real>(&self, r: R) -> R;
     /// Support radius (2h for both kernels here).
     fn support(&self) -> f64 {
         2.0 * self.h()
@@ -69,19 +71,20 @@ impl SmoothingKernel for CubicSpline {
         }
     }
     #[inline(always)]
-    fn grad_factor(&self, r: f64) -> f64 {
+    fn grad_factor<R: Real>(&self, r: R) -> R {
         // dW/dq = sigma (-3q + 9/4 q^2) for q < 1, -3/4 sigma (2-q)^2 for 1 <= q < 2;
         // F = dW/dq / (h r) = dW/dq / (h^2 q).
-        let q = r * self.inv_h;
-        let s = self.sigma * self.inv_h * self.inv_h;
-        if q < 1.0 {
-            s * (-3.0 + 2.25 * q)
-        } else if q < 2.0 {
-            let t = 2.0 - q;
-            -0.75 * s * t * t / q
-        } else {
-            0.0
-        }
+        // Both pieces are computed and one is selected, with no branch, so
+        // that a batch of pairs evaluates lane by lane (`neighbour_batch`);
+        // beyond the support t = 0 gives zero. (At q = 0 the outer piece is
+        // infinite and not selected.)
+        let c = R::splat;
+        let q = r * c(self.inv_h);
+        let s = c(self.sigma * self.inv_h * self.inv_h);
+        let inner = s * (c(-3.0) + c(2.25) * q);
+        let t = (c(2.0) - q).max(c(0.0));
+        let outer = c(-0.75) * s * t * t / q;
+        q.select_lt(c(1.0), inner, outer)
     }
 }
 
@@ -119,15 +122,13 @@ impl SmoothingKernel for WendlandC2 {
         }
     }
     #[inline(always)]
-    fn grad_factor(&self, r: f64) -> f64 {
+    fn grad_factor<R: Real>(&self, r: R) -> R {
         // dW/dq = -5 alpha q (1 - q/2)^3, so F = -5 alpha (1 - q/2)^3 / h^2.
-        let q = r * self.inv_h;
-        if q < 2.0 {
-            let t = 1.0 - 0.5 * q;
-            -5.0 * self.alpha * self.inv_h * self.inv_h * t * t * t
-        } else {
-            0.0
-        }
+        // Without a branch (see the cubic spline): t = 0 beyond the support.
+        let c = R::splat;
+        let q = r * c(self.inv_h);
+        let t = (c(1.0) - c(0.5) * q).max(c(0.0));
+        c(-5.0 * self.alpha * self.inv_h * self.inv_h) * t * t * t
     }
 }
 

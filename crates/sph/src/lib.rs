@@ -44,11 +44,13 @@ pub mod interaction;
 pub mod kernel;
 pub mod lattice_stability;
 pub mod momentum;
+pub mod neighbour_batch;
 pub mod neighbour_grid;
 pub mod params;
 pub mod particles;
 pub mod reduce;
 pub mod setup;
+pub mod simd;
 pub mod simulation;
 pub mod time_step;
 

@@ -12,6 +12,7 @@
 //! drags a whole smoothing length of fluid.
 
 use crate::particles::Vec3;
+use crate::simd::Real;
 
 /// Cleary's factor for the viscous term in three dimensions.
 pub const CLEARY_XI_3D: f64 = 4.963;
@@ -56,51 +57,65 @@ pub struct ForcePower {
     pub viscous: f64,
 }
 
-/// What eq. (4) needs of the other particle b of a pair.
+/// What eq. (4) needs of the other particle b of a pair (of each lane's
+/// pair, for a batch: [`Real`]).
 #[derive(Clone, Copy, Debug)]
-pub struct Neighbour {
-    pub mass: f64,
-    pub rho: f64,
+pub struct Neighbour<R = f64> {
+    pub mass: R,
+    pub rho: R,
     /// P_b / rho_b^2.
-    pub p_over_rho2: f64,
+    pub p_over_rho2: R,
 }
 
-/// One fluid particle's running sums of eq. (4) over its neighbours. The
-/// pressure and viscous parts are kept apart so that each one's power is one
-/// dot product per particle, not one per pair.
-#[derive(Clone, Copy, Debug)]
+/// One fluid particle's sums of eq. (4) over its neighbours. The pressure
+/// and viscous parts are kept apart so that each one's power is one dot
+/// product per particle, not one per pair.
+#[derive(Clone, Copy, Debug, Default)]
 pub struct MomentumSums {
-    rho_a: f64,
-    p_over_rho2_a: f64,
-    eta2: f64,
-    pressure: Vec3,
-    viscous: Vec3,
+    pub pressure: Vec3,
+    pub viscous: Vec3,
 }
 
-impl MomentumSums {
-    /// Adds neighbour b's share: `rab` = r_a - r_b, `r2` = |r_ab|^2, `grad`
-    /// the kernel's F(|r_ab|) (grad_a W_ab = r_ab F), `vab` = v_a - v_b and
-    /// `mu` the pair's viscous coefficient (fluid or wall).
+/// What eq. (4) needs of the particle a whose acceleration is summed.
+#[derive(Clone, Copy, Debug)]
+pub struct Particle<R = f64> {
+    pub rho: R,
+    /// P_a / rho_a^2.
+    pub p_over_rho2: R,
+}
+
+impl Particle {
+    /// The same particle in every lane.
     #[inline(always)]
-    pub fn add(&mut self, b: Neighbour, rab: &Vec3, r2: f64, grad: f64, vab: &Vec3, mu: f64) {
-        let viscous = mu * vab.dot(rab) / (self.rho_a * b.rho * (r2 + self.eta2));
-        let mg = b.mass * grad;
-        self.pressure -= rab * (mg * (self.p_over_rho2_a + b.p_over_rho2));
-        self.viscous += rab * (mg * viscous);
+    pub fn splat<R: Real>(&self) -> Particle<R> {
+        Particle {
+            rho: R::splat(self.rho),
+            p_over_rho2: R::splat(self.p_over_rho2),
+        }
     }
 }
 
 impl MomentumTerms {
-    /// Empty sums for a particle of density `rho_a` and P_a / rho_a^2 `p_over_rho2_a`.
+    /// Neighbour b's share of particle a's eq. (4), as two multiples of
+    /// r_ab: the pressure part is `-pressure * r_ab` and the viscous part
+    /// `viscous * r_ab`. `r2` = |r_ab|^2, `grad` the kernel's F(|r_ab|)
+    /// (grad_a W_ab = r_ab F), `vab_dot_rab` = v_ab . r_ab and `mu` the
+    /// pair's viscous coefficient (fluid or wall). Returned as factors, not
+    /// vectors, so that a batch of pairs is evaluated lane by lane
+    /// ([`crate::neighbour_batch`]).
     #[inline(always)]
-    pub fn sums(&self, rho_a: f64, p_over_rho2_a: f64) -> MomentumSums {
-        MomentumSums {
-            rho_a,
-            p_over_rho2_a,
-            eta2: self.eta2,
-            pressure: Vec3::zeros(),
-            viscous: Vec3::zeros(),
-        }
+    pub fn pair_factors<R: Real>(
+        &self,
+        a: Particle<R>,
+        b: Neighbour<R>,
+        r2: R,
+        grad: R,
+        vab_dot_rab: R,
+        mu: R,
+    ) -> (R, R) {
+        let viscous = mu * vab_dot_rab / (a.rho * b.rho * (r2 + R::splat(self.eta2)));
+        let mg = b.mass * grad;
+        (mg * (a.p_over_rho2 + b.p_over_rho2), mg * viscous)
     }
 
     /// The acceleration (with gravity) of a particle of mass `m_a` moving at

@@ -10,7 +10,7 @@
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
-use crate::particles::Vec3;
+use crate::particles::{Coordinates, Vec3};
 use rayon::prelude::*;
 
 /// The lattice of cells covering the domain.
@@ -255,12 +255,19 @@ pub struct NeighbourGrid {
     pub active_boundary_cell: Vec<u32>,
     /// Per active boundary cell: fluid ranges of its block.
     pub boundary_fluid: Vec<CellRanges>,
+    /// The sorted fluid's positions as x, y, z arrays, for the neighbour
+    /// test (`neighbour_batch`); positions only change before a rebuild.
+    pub fluid_coords: Coordinates,
+    /// The same for the sorted boundary.
+    pub boundary_coords: Coordinates,
 }
 
 impl NeighbourGrid {
     /// Sorts the boundary once; the fluid is sorted by [`NeighbourGrid::update_fluid`].
     pub fn new(lattice: CellLattice, boundary_pos: &[Vec3]) -> (Self, Vec<u32>) {
         let (order, boundary_cells) = sort_by_cell(&lattice, boundary_pos);
+        let mut boundary_coords = Coordinates::default();
+        boundary_coords.fill_sorted(boundary_pos, &order);
         let grid = Self {
             lattice,
             fluid_cells: OccupiedCells::default(),
@@ -271,6 +278,8 @@ impl NeighbourGrid {
             active_boundary: Vec::new(),
             active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
+            fluid_coords: Coordinates::default(),
+            boundary_coords,
         };
         (grid, order)
     }
@@ -279,6 +288,7 @@ impl NeighbourGrid {
     /// must apply to every fluid array (positions must be sorted to match).
     pub fn update_fluid(&mut self, fluid_pos: &[Vec3]) -> Vec<u32> {
         let (order, cells) = sort_by_cell(&self.lattice, fluid_pos);
+        self.fluid_coords.fill_sorted(fluid_pos, &order);
         self.fluid_cell_of = cell_of_particle(&cells);
         self.fluid_cells = cells;
         let lattice = &self.lattice;
@@ -318,7 +328,7 @@ impl NeighbourGrid {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     #[test]
@@ -339,19 +349,25 @@ mod tests {
         assert_eq!(gallop(&[], 0, |k| k < 3), 0);
     }
 
-    #[test]
-    fn finds_exactly_the_brute_force_neighbours() {
-        // Pseudo-random points (deterministic LCG), compared with an O(n^2) search.
-        let mut s = 12345u64;
+    /// `n` pseudo-random points (a deterministic LCG from `seed`) in the box
+    /// [0, extent].
+    pub(crate) fn pseudo_random_points(n: usize, seed: u64, extent: Vec3) -> Vec<Vec3> {
+        let mut s = seed;
         let mut rnd = || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        let pts: Vec<Vec3> = (0..2000)
-            .map(|_| Vec3::new(rnd() * 3.0, rnd() * 2.0, rnd()))
-            .collect();
+        (0..n)
+            .map(|_| Vec3::new(rnd() * extent.x, rnd() * extent.y, rnd() * extent.z))
+            .collect()
+    }
+
+    #[test]
+    fn finds_exactly_the_brute_force_neighbours() {
+        // Pseudo-random points, compared with an O(n^2) search.
+        let pts = pseudo_random_points(2000, 12345, Vec3::new(3.0, 2.0, 1.0));
         let support = 0.2;
         let lattice = CellLattice::new(Vec3::zeros(), Vec3::new(3.0, 2.0, 1.0), support);
         let (order, cells) = sort_by_cell(&lattice, &pts);
