@@ -103,7 +103,6 @@ fn force_loop(c: &mut Criterion) {
             grid: &grid,
             fluid: SetView {
                 pos: &pos,
-                coords: &grid.fluid_coords,
                 vel: &vel,
                 rho: &rho,
                 mass: &mass,
@@ -111,7 +110,6 @@ fn force_loop(c: &mut Criterion) {
             },
             boundary: SetView {
                 pos: &walls,
-                coords: &grid.boundary_coords,
                 vel: &[],
                 rho: &wall_rho,
                 mass: &wall_mass,

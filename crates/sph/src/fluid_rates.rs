@@ -21,7 +21,7 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::SmoothingKernel;
 use crate::momentum::{ForcePower, MomentumSums, MomentumTerms, Neighbour, Particle};
-use crate::neighbour_batch::{NeighbourBatch, for_each_batch};
+use crate::neighbour_batch::{Candidates, NeighbourBatch, bounding_box, for_each_batch};
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real, splat3};
 use nalgebra::Vector3;
@@ -68,8 +68,9 @@ fn fluid_rates_with<K: SmoothingKernel>(
         .zip(out.acc.par_iter_mut())
         .zip(out.power.par_iter_mut())
         .enumerate()
-        .map_init(NeighbourBatch::boxed, |batch, (a, ((rate, acc), work))| {
+        .map_init(Worker::new, |worker, (a, ((rate, acc), work))| {
             let cell = grid.fluid_cell_of[a] as usize;
+            worker.candidates_of(cell, sets);
             let me = ParticleA {
                 kernel: k,
                 terms,
@@ -81,24 +82,63 @@ fn fluid_rates_with<K: SmoothingKernel>(
                 },
             };
             let mut sums = RateLanes::default();
-            let (pa, va) = (me.pos, me.vel);
+            let Worker {
+                batch,
+                fluid,
+                walls,
+                ..
+            } = worker;
             // The particle finds itself: r_ab = 0, v_ab = 0, no share in
             // either equation, and not an interaction.
-            let fluid_neighbours = &grid.fluid_fluid[cell];
-            let mut pairs =
-                for_each_batch(fluid_neighbours, pa, f.coords, s2, batch, |batch, n| {
-                    me.fluid_pairs(batch, n, f, diffusion, &mut sums)
-                });
+            let mut pairs = for_each_batch(me.pos, fluid, s2, batch, |batch, n| {
+                me.fluid_pairs(batch, n, fluid, f, diffusion, &mut sums)
+            });
             pairs -= 1;
-            let wall_neighbours = &grid.fluid_boundary[cell];
-            pairs += for_each_batch(wall_neighbours, pa, b.coords, s2, batch, |batch, n| {
-                me.wall_pairs(batch, n, b, &mut sums)
+            pairs += for_each_batch(me.pos, walls, s2, batch, |batch, n| {
+                me.wall_pairs(batch, n, walls, b, &mut sums)
             });
             *rate = sums.drho.sum();
-            (*acc, *work) = terms.finish(&sums.momentum(), f.mass[a], va);
+            (*acc, *work) = terms.finish(&sums.momentum(), f.mass[a], me.vel);
             pairs
         })
         .sum()
+}
+
+/// One worker's scratch: its batch, and the candidates of the cell it is in.
+struct Worker {
+    batch: Box<NeighbourBatch>,
+    /// The occupied fluid cell `fluid` and `walls` are for.
+    cell: usize,
+    fluid: Candidates,
+    walls: Candidates,
+}
+
+impl Worker {
+    fn new() -> Self {
+        Self {
+            batch: NeighbourBatch::boxed(),
+            cell: usize::MAX,
+            fluid: Candidates::default(),
+            walls: Candidates::default(),
+        }
+    }
+
+    /// Makes `fluid` and `walls` the candidates of fluid cell `cell` (once
+    /// per cell: the particles of a cell come one after the other).
+    #[inline(always)]
+    fn candidates_of<K: SmoothingKernel>(&mut self, cell: usize, sets: &PairSets<'_, K>) {
+        if self.cell == cell {
+            return;
+        }
+        let grid = sets.grid;
+        let cell_box = bounding_box(&sets.fluid.pos[grid.fluid_cells.particles(cell)]);
+        let s2 = sets.support2();
+        self.fluid
+            .collect(&grid.fluid_fluid[cell], sets.fluid.pos, cell_box, s2);
+        self.walls
+            .collect(&grid.fluid_boundary[cell], sets.boundary.pos, cell_box, s2);
+        self.cell = cell;
+    }
 }
 
 /// The fluid particle a whose rates are summed, and the run's constants.
@@ -175,11 +215,12 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         &self,
         batch: &mut NeighbourBatch,
         len: usize,
+        candidates: &Candidates,
         f: &SetView<'_>,
         diffusion: Option<&DensityDiffusion>,
         sums: &mut RateLanes,
     ) {
-        let n = batch.gather(len, self.pos, f.pos, |b, k, j| {
+        let n = batch.gather(len, self.pos, candidates, |b, k, j| {
             (b.vx[k], b.vy[k], b.vz[k]) = (f.vel[j].x, f.vel[j].y, f.vel[j].z);
             (b.rho[k], b.mass[k], b.p_over_rho2[k]) = (f.rho[j], f.mass[j], f.p_over_rho2[j]);
         });
@@ -215,10 +256,11 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         &self,
         batch: &mut NeighbourBatch,
         len: usize,
+        candidates: &Candidates,
         w: &SetView<'_>,
         sums: &mut RateLanes,
     ) {
-        let n = batch.gather(len, self.pos, w.pos, |b, k, j| {
+        let n = batch.gather(len, self.pos, candidates, |b, k, j| {
             (b.rho[k], b.mass[k], b.p_over_rho2[k]) = (w.rho[j], w.mass[j], w.p_over_rho2[j]);
         });
         let b = &*batch;
@@ -232,5 +274,155 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             let factors = self.terms.pair_factors(a, wall, r2, grad, va.dot(&rab), mu);
             sums.add(drho, &rab, factors);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::equation_of_state::Tait;
+    use crate::kernel::{CubicSpline, WendlandC2};
+    use crate::momentum::CLEARY_XI_3D;
+    use crate::neighbour_grid::tests::pseudo_random_points;
+    use crate::neighbour_grid::{CellLattice, NeighbourGrid, for_each_neighbour};
+
+    /// The batched, four-lane pass gives the rates of a plain pair-by-pair
+    /// sum (to the rounding of a different order of summation), and counts
+    /// the same pairs, for both kernels, with and without diffusion, for a
+    /// disordered block of moving fluid against a slab of wall particles.
+    #[test]
+    fn the_batched_pass_is_the_pair_by_pair_sum() {
+        let (dx, h) = (0.02, 0.026);
+        let extent = Vec3::new(0.3, 0.2, 0.2);
+        let fluid_pos = pseudo_random_points(6000, 5, extent);
+        let walls: Vec<Vec3> = pseudo_random_points(3000, 6, Vec3::new(0.3, 0.2, 0.03))
+            .into_iter()
+            .map(|p| p - Vec3::new(0.0, 0.0, 0.03))
+            .collect();
+        let lattice = CellLattice::new(Vec3::repeat(-0.1), Vec3::repeat(0.4), 2.0 * h);
+        let (mut grid, wall_order) = NeighbourGrid::new(lattice, &walls);
+        let walls: Vec<Vec3> = wall_order.iter().map(|&i| walls[i as usize]).collect();
+        let order = grid.update_fluid(&fluid_pos);
+        let pos: Vec<Vec3> = order.iter().map(|&i| fluid_pos[i as usize]).collect();
+        let wave = |p: &Vec3, k: f64| (k * p.x).sin() + (0.7 * k * p.y + p.z).cos();
+        let vel: Vec<Vec3> = pos
+            .iter()
+            .map(|p| Vec3::new(wave(p, 20.0), wave(p, 13.0), 0.5 * wave(p, 31.0)))
+            .collect();
+        let rho: Vec<f64> = pos.iter().map(|p| 1000.0 + 5.0 * wave(p, 17.0)).collect();
+        let eos = Tait::new(1000.0, 20.0, 7);
+        let p_over_rho2: Vec<f64> = rho.iter().map(|&r| eos.pressure(r) / (r * r)).collect();
+        let mass = vec![1000.0 * dx * dx * dx; pos.len()];
+        let wall_rho: Vec<f64> = walls.iter().map(|p| 1001.0 + wave(p, 11.0)).collect();
+        let wall_p: Vec<f64> = wall_rho
+            .iter()
+            .map(|&r| eos.pressure(r) / (r * r))
+            .collect();
+        let wall_mass = vec![1000.0 * dx * dx * dx; walls.len()];
+        let view = |pos, vel, rho, mass, p_over_rho2| SetView {
+            pos,
+            vel,
+            rho,
+            mass,
+            p_over_rho2,
+        };
+        let fluid = view(&pos, &vel, &rho, &mass, &p_over_rho2);
+        let boundary = view(&walls, &[], &wall_rho, &wall_mass, &wall_p);
+        let gravity = Vec3::new(0.0, 0.0, -9.81);
+        let terms = MomentumTerms::new(gravity, 1e-3, CLEARY_XI_3D, 0.01 * h * h, 0.5);
+        let diffusion = DensityDiffusion::new(0.1, h, &eos, gravity, terms.eta2);
+        for with_diffusion in [false, true] {
+            let d = with_diffusion.then_some(&diffusion);
+            let grid = &grid;
+            let cubic = PairSets {
+                kernel: CubicSpline::new(h),
+                grid,
+                fluid,
+                boundary,
+            };
+            compare(&cubic, d, &terms);
+            let wendland = PairSets {
+                kernel: WendlandC2::new(h),
+                grid,
+                fluid,
+                boundary,
+            };
+            compare(&wendland, d, &terms);
+        }
+    }
+
+    fn compare<K: SmoothingKernel>(
+        sets: &PairSets<'_, K>,
+        diffusion: Option<&DensityDiffusion>,
+        terms: &MomentumTerms,
+    ) {
+        let n = sets.fluid.pos.len();
+        let (mut drho, mut acc) = (vec![0.0; n], vec![Vec3::zeros(); n]);
+        let mut power = vec![ForcePower::default(); n];
+        let out = FluidRatesOut {
+            drho: &mut drho,
+            acc: &mut acc,
+            power: &mut power,
+        };
+        let pairs = fluid_rates(sets, diffusion, terms, out);
+        let (f, b, k, s2) = (&sets.fluid, &sets.boundary, &sets.kernel, sets.support2());
+        let (mut expected_pairs, mut worst) = (0, [0.0f64; 2]);
+        for a in 0..n {
+            let cell = sets.grid.fluid_cell_of[a] as usize;
+            let (pa, va) = (&f.pos[a], &f.vel[a]);
+            let (mut rate, mut force) = (0.0, Vec3::zeros());
+            // The sums' scales: what rounding is relative to.
+            let (mut rate_scale, mut force_scale) = (0.0, 0.0);
+            let me = Particle {
+                rho: f.rho[a],
+                p_over_rho2: f.p_over_rho2[a],
+            };
+            let mut pair = |j: usize, set: &SetView<'_>, rab: Vec3, r2: f64, wall: bool| {
+                let grad = k.grad_factor(r2.sqrt());
+                let vab = if wall { *va } else { va - set.vel[j] };
+                let mut term = continuity::pair_rate(set.mass[j], &vab, &rab, grad);
+                if let (Some(d), false) = (diffusion, wall) {
+                    term += d.pair(me.rho, set.rho[j], set.mass[j], &rab, r2, grad);
+                }
+                rate += term;
+                rate_scale += term.abs();
+                let other = Neighbour {
+                    mass: set.mass[j],
+                    rho: set.rho[j],
+                    p_over_rho2: set.p_over_rho2[j],
+                };
+                let mu = if wall {
+                    terms.wall_viscous_coefficient
+                } else {
+                    terms.viscous_coefficient
+                };
+                let (p, v) = terms.pair_factors(me, other, r2, grad, vab.dot(&rab), mu);
+                force += rab * (v - p);
+                force_scale += (rab * (v - p)).norm();
+            };
+            for_each_neighbour(&sets.grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
+                if j != a {
+                    pair(j, f, rab, r2, false);
+                    expected_pairs += 1;
+                }
+            });
+            for_each_neighbour(
+                &sets.grid.fluid_boundary[cell],
+                pa,
+                b.pos,
+                s2,
+                |j, rab, r2| {
+                    pair(j, b, rab, r2, true);
+                    expected_pairs += 1;
+                },
+            );
+            let force = force + terms.gravity;
+            worst[0] = worst[0].max((drho[a] - rate).abs() / rate_scale);
+            worst[1] = worst[1].max((acc[a] - force).norm() / force_scale);
+        }
+        assert_eq!(pairs, expected_pairs);
+        assert!(expected_pairs > 100 * n as u64, "{expected_pairs} pairs");
+        // Measured 1.7e-15 and 1.2e-15: rounding of a hundred-odd terms.
+        assert!(worst[0] < 1e-14 && worst[1] < 1e-14, "{worst:?}");
     }
 }

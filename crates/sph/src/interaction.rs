@@ -4,7 +4,7 @@
 
 use crate::kernel::SmoothingKernel;
 use crate::neighbour_grid::{NeighbourGrid, for_each_neighbour};
-use crate::particles::{Coordinates, Vec3};
+use crate::particles::Vec3;
 use rayon::prelude::*;
 
 /// One particle set as the pair loops see it (velocities and densities are the
@@ -12,8 +12,6 @@ use rayon::prelude::*;
 #[derive(Clone, Copy)]
 pub struct SetView<'a> {
     pub pos: &'a [Vec3],
-    /// The same positions as x, y and z arrays.
-    pub coords: &'a Coordinates,
     pub vel: &'a [Vec3],
     pub rho: &'a [f64],
     pub mass: &'a [f64],

@@ -1,25 +1,31 @@
-//! One particle's neighbours within the support, gathered from its candidate
-//! cell ranges into a fixed-size batch, so that the pair terms can be
+//! One particle's neighbours within the support, gathered from its
+//! candidates into a fixed-size batch, so that the pair terms can be
 //! evaluated [`LANES`] pairs at a time (SIMD) instead of one pair after
 //! another.
 //!
-//! Why a batch: a 3x3x3 block of 2h cells holds about six times as many
-//! candidates as the support does neighbours, so the support test must not
-//! branch (a branch taken one time in six is mispredicted often), and the
-//! pair terms (a square root, two divisions, the kernel) are one long chain
-//! of dependent operations per pair that only independent pairs side by side
-//! can hide. So the test writes every candidate's index at the end of the
-//! batch and moves the end on only when the candidate is inside the support;
-//! the evaluation then gathers the neighbours' r_ab and fields into
-//! contiguous arrays and runs over them [`LANES`] at a time
-//! ([`crate::simd::F64x4`]), with no branch and one running sum per lane.
+//! Candidates are found per cell, not per particle: the particles of a cell
+//! share their 3x3x3 block of 2h cells, and of the block only the particles
+//! within the support of the cell's bounding box can be anyone's neighbour
+//! (about three quarters of it). [`Candidates`] holds those, once per cell,
+//! as contiguous x, y, z arrays.
+//!
+//! Why a batch: the candidates are still about five times as many as the
+//! neighbours, so the support test must not branch (a branch taken one time
+//! in five is mispredicted often), and the pair terms (a square root, two
+//! divisions, the kernel) are one long chain of dependent operations per
+//! pair that only independent pairs side by side can hide. So the test
+//! writes every candidate's number at the end of the batch and moves the end
+//! on only when the candidate is inside the support; the evaluation then
+//! gathers the neighbours' r_ab and fields into contiguous arrays and runs
+//! over them [`LANES`] at a time ([`crate::simd::F64x4`]), with no branch
+//! and one running sum per lane.
 //!
 //! The evaluation sees the batch padded to a whole number of lanes with
 //! entries whose every pair term is exactly zero ([`NeighbourBatch::gather`]).
 //! They are not counted as interactions.
 
 use crate::neighbour_grid::CellRanges;
-use crate::particles::{Coordinates, Vec3};
+use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real};
 
 /// Entries of one batch, a multiple of [`LANES`].
@@ -60,27 +66,29 @@ impl NeighbourBatch {
         })
     }
 
-    /// Gathers entry k's r_ab = `pos_a - pos_b[index[k]]`, its |r_ab|^2, and
-    /// (through `fields`) the neighbour's own fields, for k in `0..len`;
-    /// then pads the arrays to a whole number of lanes with entries whose
-    /// every pair term is zero (r_ab = 0, |r_ab|^2 = 0, v = 0, m = 0,
-    /// P/rho^2 = 0, rho = 1 so that nothing divides by zero). Returns the
-    /// padded length.
+    /// Gathers entry k's r_ab = `pos_a - r_b` of candidate `index[k]` of
+    /// `candidates`, its |r_ab|^2, and (through `fields(batch, k, j)`, with
+    /// j the neighbour's index in its set) the neighbour's own fields, for k
+    /// in `0..len`; then pads the arrays to a whole number of lanes with
+    /// entries whose every pair term is zero (r_ab = 0, |r_ab|^2 = 0, v = 0,
+    /// m = 0, P/rho^2 = 0, rho = 1 so that nothing divides by zero). Returns
+    /// the padded length.
     #[inline(always)]
     pub fn gather(
         &mut self,
         len: usize,
         pos_a: &Vec3,
-        pos_b: &[Vec3],
+        candidates: &Candidates,
         mut fields: impl FnMut(&mut Self, usize, usize),
     ) -> usize {
         let len = len.min(CAPACITY);
+        let c = candidates;
         for k in 0..len {
-            let j = self.index[k] as usize;
-            let rab = pos_a - pos_b[j];
+            let i = self.index[k] as usize;
+            let rab = pos_a - Vec3::new(c.x[i], c.y[i], c.z[i]);
             (self.rx[k], self.ry[k], self.rz[k]) = (rab.x, rab.y, rab.z);
             self.r2[k] = rab.norm_squared();
-            fields(self, k, j);
+            fields(self, k, c.index[i] as usize);
         }
         let padded = len.div_ceil(LANES) * LANES;
         for k in len..padded {
@@ -122,7 +130,78 @@ const KEPT_LANES: [[u32; LANES]; 1 << LANES] = {
     table
 };
 
-/// Collects the indices of the particles of `coords_b` in `ranges` closer to
+/// The candidates of one cell's particles: the particles of the other set
+/// in the cell's 3x3x3 block that lie within the support of the box around
+/// the cell's particles (no particle outside it is closer than the support
+/// to any of them), in block order, as their indices and x, y, z arrays.
+/// Each array has `LANES - 1` entries more (at infinity), so that a lane
+/// group starting at any candidate can be read.
+#[derive(Clone, Debug, Default)]
+pub struct Candidates {
+    pub index: Vec<u32>,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+}
+
+impl Candidates {
+    /// The number of candidates.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// Replaces these with the particles of `pos_b` in `ranges` within the
+    /// support of the box [`lo`, `hi`] (squared distance below `support2`).
+    ///
+    /// Exact, not approximate: the distance to the box is computed with
+    /// the same subtractions, squares and sums as the distance to any
+    /// particle a in it, each of which is monotone in its arguments, so it
+    /// is never larger than that computed |r_ab|^2.
+    pub fn collect(
+        &mut self,
+        ranges: &CellRanges,
+        pos_b: &[Vec3],
+        (lo, hi): (Vec3, Vec3),
+        support2: f64,
+    ) {
+        self.index.clear();
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.clear();
+        }
+        let outside = |p: f64, lo: f64, hi: f64| (lo - p).max(p - hi).max(0.0);
+        for range in ranges.iter() {
+            for (j, p) in range.clone().zip(&pos_b[range.clone()]) {
+                let d = Vec3::new(
+                    outside(p.x, lo.x, hi.x),
+                    outside(p.y, lo.y, hi.y),
+                    outside(p.z, lo.z, hi.z),
+                );
+                if d.norm_squared() < support2 {
+                    self.index.push(j as u32);
+                    self.x.push(p.x);
+                    self.y.push(p.y);
+                    self.z.push(p.z);
+                }
+            }
+        }
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.extend([f64::INFINITY; LANES - 1]);
+        }
+    }
+}
+
+/// The box around `pos` (its smallest and largest coordinates).
+pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
+    let inf = Vec3::repeat(f64::INFINITY);
+    pos.iter()
+        .fold((inf, -inf), |(lo, hi), p| (lo.inf(p), hi.sup(p)))
+}
+
+/// Collects the numbers (in `candidates`) of the candidates closer to
 /// `pos_a` than the support (r2 < `support2`) into `batch.index`, and calls
 /// `evaluate(batch, len)` when it is nearly full and once at the end, with
 /// entries `0..len` found. Returns the number of neighbours found. A
@@ -130,19 +209,17 @@ const KEPT_LANES: [[u32; LANES]; 1 << LANES] = {
 ///
 /// The candidates are tested [`LANES`] at a time: their squared distances
 /// from the x, y, z arrays in one vector operation each, the four answers as
-/// one mask, and the indices of those inside written at once from a table
+/// one mask, and the numbers of those inside written at once from a table
 /// (`KEPT_LANES`), the end of the batch moving on by their number. No
-/// branch depends on a distance, and only indices are written: a candidate
-/// is six times as likely to lie outside the support as inside, and the
+/// branch depends on a distance, and only numbers are written: the
 /// evaluation recomputes r_ab of the few that are inside
-/// ([`NeighbourBatch::gather`], the same arithmetic, so the same bits). A
-/// range's last group may read past its end (`Coordinates` has room for
-/// that); those lanes are masked off.
+/// ([`NeighbourBatch::gather`], the same arithmetic, so the same bits). The
+/// last group may read past the last candidate (into the padding); those
+/// lanes are masked off.
 #[inline(always)]
 pub fn for_each_batch(
-    ranges: &CellRanges,
     pos_a: &Vec3,
-    coords_b: &Coordinates,
+    candidates: &Candidates,
     support2: f64,
     batch: &mut NeighbourBatch,
     mut evaluate: impl FnMut(&mut NeighbourBatch, usize),
@@ -154,31 +231,30 @@ pub fn for_each_batch(
         F64x4::splat(pos_a.y),
         F64x4::splat(pos_a.z),
     );
-    let (x, y, z) = (&coords_b.x, &coords_b.y, &coords_b.z);
-    for range in ranges.iter() {
-        for start in range.clone().step_by(LANES) {
-            if len > CAPACITY - LANES {
-                evaluate(batch, len);
-                found += len as u64;
-                len = 0;
-            }
-            let (dx, dy, dz) = (
-                xa - F64x4::load(x, start),
-                ya - F64x4::load(y, start),
-                za - F64x4::load(z, start),
-            );
-            let r2 = dx * dx + dy * dy + dz * dz;
-            let in_range = (1usize << (range.end - start).min(LANES)) - 1;
-            let mask = r2.lt_mask(support2) & in_range;
-            let lanes = KEPT_LANES[mask];
-            let slots: &mut [u32; LANES] = (&mut batch.index[len..len + LANES])
-                .try_into()
-                .expect("room for a lane group");
-            for l in 0..LANES {
-                slots[l] = start as u32 + lanes[l];
-            }
-            len += mask.count_ones() as usize;
+    let (x, y, z) = (&candidates.x, &candidates.y, &candidates.z);
+    let n = candidates.len();
+    for start in (0..n).step_by(LANES) {
+        if len > CAPACITY - LANES {
+            evaluate(batch, len);
+            found += len as u64;
+            len = 0;
         }
+        let (dx, dy, dz) = (
+            xa - F64x4::load(x, start),
+            ya - F64x4::load(y, start),
+            za - F64x4::load(z, start),
+        );
+        let r2 = dx * dx + dy * dy + dz * dz;
+        let in_range = (1usize << (n - start).min(LANES)) - 1;
+        let mask = r2.lt_mask(support2) & in_range;
+        let lanes = KEPT_LANES[mask];
+        let slots: &mut [u32; LANES] = (&mut batch.index[len..len + LANES])
+            .try_into()
+            .expect("room for a lane group");
+        for l in 0..LANES {
+            slots[l] = start as u32 + lanes[l];
+        }
+        len += mask.count_ones() as usize;
     }
     if len > 0 {
         evaluate(batch, len);
@@ -205,50 +281,40 @@ mod tests {
         let (order, cells) = sort_by_cell(&lattice, &pts);
         let sorted: Vec<Vec3> = order.iter().map(|&i| pts[i as usize]).collect();
         let cell_of = cell_of_particle(&cells);
-        let coords = Coordinates::of(&sorted);
         let mut batch = NeighbourBatch::boxed();
-        let mut most = 0;
+        let mut candidates = Candidates::default();
+        let (mut most, mut pruned) = (0, 0);
+        let s2 = support * support;
         for a in (0..sorted.len()).step_by(13) {
-            let ranges = cells.block(&lattice, cells.coords(&lattice, cell_of[a] as usize));
+            let cell = cell_of[a] as usize;
+            let ranges = cells.block(&lattice, cells.coords(&lattice, cell));
+            let cell_box = bounding_box(&sorted[cells.particles(cell)]);
+            candidates.collect(&ranges, &sorted, cell_box, s2);
+            pruned += ranges.iter().map(|r| r.len()).sum::<usize>() - candidates.len();
             let mut expected = Vec::new();
-            for_each_neighbour(
-                &ranges,
-                &sorted[a],
-                &sorted,
-                support * support,
-                |j, rab, r2| {
-                    expected.push((j as u32, rab, r2));
-                },
-            );
+            for_each_neighbour(&ranges, &sorted[a], &sorted, s2, |j, rab, r2| {
+                expected.push((j as u32, rab, r2));
+            });
             let mut got = Vec::new();
-            let found = for_each_batch(
-                &ranges,
-                &sorted[a],
-                &coords,
-                support * support,
-                &mut batch,
-                |b, len| {
-                    let padded = b.gather(len, &sorted[a], &sorted, |b, k, j| b.mass[k] = j as f64);
-                    assert_eq!(padded % LANES, 0);
-                    assert!(padded < len + LANES);
-                    for k in 0..padded {
-                        let rab = Vec3::new(b.rx[k], b.ry[k], b.rz[k]);
-                        if k >= len {
-                            assert_eq!(
-                                (rab, b.r2[k], b.mass[k], b.rho[k]),
-                                (Vec3::zeros(), 0.0, 0.0, 1.0)
-                            );
-                        } else {
-                            assert_eq!(b.mass[k], b.index[k] as f64);
-                            got.push((b.index[k], rab, b.r2[k]));
-                        }
+            let found = for_each_batch(&sorted[a], &candidates, s2, &mut batch, |b, len| {
+                let padded = b.gather(len, &sorted[a], &candidates, |b, k, j| b.mass[k] = j as f64);
+                assert_eq!(padded % LANES, 0);
+                assert!(padded < len + LANES);
+                for k in 0..padded {
+                    let rab = Vec3::new(b.rx[k], b.ry[k], b.rz[k]);
+                    if k >= len {
+                        let padding = (rab, b.r2[k], b.mass[k], b.rho[k]);
+                        assert_eq!(padding, (Vec3::zeros(), 0.0, 0.0, 1.0));
+                    } else {
+                        got.push((b.mass[k] as u32, rab, b.r2[k]));
                     }
-                },
-            );
+                }
+            });
             assert_eq!(found as usize, expected.len());
             assert_eq!(got, expected, "particle {a}");
             most = most.max(found);
         }
         assert!(most > CAPACITY as u64, "no particle filled a batch: {most}");
+        assert!(pruned > 0, "the cell box pruned nothing");
     }
 }

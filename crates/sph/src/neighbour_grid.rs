@@ -10,7 +10,7 @@
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
-use crate::particles::{Coordinates, Vec3};
+use crate::particles::Vec3;
 use rayon::prelude::*;
 
 /// The lattice of cells covering the domain.
@@ -255,19 +255,12 @@ pub struct NeighbourGrid {
     pub active_boundary_cell: Vec<u32>,
     /// Per active boundary cell: fluid ranges of its block.
     pub boundary_fluid: Vec<CellRanges>,
-    /// The sorted fluid's positions as x, y, z arrays, for the neighbour
-    /// test (`neighbour_batch`); positions only change before a rebuild.
-    pub fluid_coords: Coordinates,
-    /// The same for the sorted boundary.
-    pub boundary_coords: Coordinates,
 }
 
 impl NeighbourGrid {
     /// Sorts the boundary once; the fluid is sorted by [`NeighbourGrid::update_fluid`].
     pub fn new(lattice: CellLattice, boundary_pos: &[Vec3]) -> (Self, Vec<u32>) {
         let (order, boundary_cells) = sort_by_cell(&lattice, boundary_pos);
-        let mut boundary_coords = Coordinates::default();
-        boundary_coords.fill_sorted(boundary_pos, &order);
         let grid = Self {
             lattice,
             fluid_cells: OccupiedCells::default(),
@@ -278,8 +271,6 @@ impl NeighbourGrid {
             active_boundary: Vec::new(),
             active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
-            fluid_coords: Coordinates::default(),
-            boundary_coords,
         };
         (grid, order)
     }
@@ -288,7 +279,6 @@ impl NeighbourGrid {
     /// must apply to every fluid array (positions must be sorted to match).
     pub fn update_fluid(&mut self, fluid_pos: &[Vec3]) -> Vec<u32> {
         let (order, cells) = sort_by_cell(&self.lattice, fluid_pos);
-        self.fluid_coords.fill_sorted(fluid_pos, &order);
         self.fluid_cell_of = cell_of_particle(&cells);
         self.fluid_cells = cells;
         let lattice = &self.lattice;

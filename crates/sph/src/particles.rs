@@ -3,53 +3,9 @@
 //! Positions and velocities are f64 (`nalgebra::Vector3<f64>`), so a 5 m
 //! particle 15 km from the origin still resolves sub-micrometre increments.
 
-use crate::simd::LANES;
 use nalgebra::Vector3;
 
 pub type Vec3 = Vector3<f64>;
-
-/// Positions as three arrays, x, y and z: the layout the neighbour test
-/// reads four candidates at a time from (`neighbour_batch`). A copy, made
-/// where the positions are final for a rate evaluation. Each array has
-/// `LANES - 1` entries more (at infinity), so that a group of four starting
-/// at any particle can be read.
-#[derive(Clone, Debug, Default)]
-pub struct Coordinates {
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub z: Vec<f64>,
-}
-
-impl Coordinates {
-    pub fn of(pos: &[Vec3]) -> Self {
-        let mut c = Self::default();
-        c.fill(pos);
-        c
-    }
-
-    /// Overwrites these with `pos` (no allocation once the length is reached).
-    pub fn fill(&mut self, pos: &[Vec3]) {
-        self.fill_with(pos.len(), |i| pos[i]);
-    }
-
-    /// Overwrites these with `pos` in the order `order` (entry i is
-    /// `pos[order[i]]`).
-    pub fn fill_sorted(&mut self, pos: &[Vec3], order: &[u32]) {
-        self.fill_with(order.len(), |i| pos[order[i] as usize]);
-    }
-
-    fn fill_with(&mut self, n: usize, pos: impl Fn(usize) -> Vec3) {
-        for (axis, c) in [&mut self.x, &mut self.y, &mut self.z]
-            .into_iter()
-            .enumerate()
-        {
-            c.clear();
-            c.reserve_exact(n + LANES - 1);
-            c.extend((0..n).map(|i| pos(i)[axis]));
-            c.extend([f64::INFINITY; LANES - 1]);
-        }
-    }
-}
 
 /// Moving fluid particles. Every array has the same length; `id` is stable
 /// across the cell sorting that reorders the others each step.

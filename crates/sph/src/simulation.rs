@@ -222,7 +222,6 @@ fn pair_sets<'a, K: SmoothingKernel>(
         grid,
         fluid: SetView {
             pos: &fluid.pos,
-            coords: &grid.fluid_coords,
             vel: &pred.vel,
             rho: &pred.rho,
             mass: &fluid.mass,
@@ -230,7 +229,6 @@ fn pair_sets<'a, K: SmoothingKernel>(
         },
         boundary: SetView {
             pos: &boundary.pos,
-            coords: &grid.boundary_coords,
             vel: &[],
             rho: &pred.rho_boundary,
             mass: &boundary.mass,
