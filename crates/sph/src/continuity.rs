@@ -6,8 +6,10 @@
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::simd::Real;
+use crate::neighbour_batch::{Candidates, NeighbourBatch, bounding_box, for_each_batch};
+use crate::simd::{F64x4, LANES, Real};
 use nalgebra::Vector3;
+use rayon::prelude::*;
 
 /// Neighbour b's share of d rho_a / dt: m_b v_ab . grad_a W_ab, with
 /// `grad` the kernel's F(|r_ab|) (grad_a W_ab = r_ab F). The fluid's sum over
@@ -20,13 +22,40 @@ pub fn pair_rate<R: Real>(mass_b: R, vab: &Vector3<R>, rab: &Vector3<R>, grad: R
 
 /// d rho / dt of each active boundary particle (`grid.active_boundary`, in
 /// that order) from the fluid around it; the others have no fluid neighbour
-/// and a rate of zero.
+/// and a rate of zero. Batched as the fluid's rates are
+/// ([`crate::neighbour_batch`]): per active boundary cell the fluid
+/// candidates, per boundary particle its neighbours four at a time.
 pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<f64> {
-    let (f, k) = (&sets.fluid, &sets.kernel);
-    sets.fold_active_boundary(
-        0.0,
-        // v_ij = 0 - v_j
-        |sum, j, rij, r2| *sum -= pair_rate(f.mass[j], &f.vel[j], rij, k.grad_factor(r2.sqrt())),
-        |sum| sum,
-    )
+    let (f, w, grid, kernel) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
+    let s2 = sets.support2();
+    let active = &grid.active_boundary;
+    let scratch = || (NeighbourBatch::boxed(), usize::MAX, Candidates::default());
+    (0..active.len())
+        .into_par_iter()
+        .map_init(scratch, |(batch, current, fluid), n| {
+            let (i, cell) = (active[n] as usize, grid.active_boundary_cell[n] as usize);
+            if *current != cell {
+                let own = grid.active_boundary_cells[cell] as usize;
+                let cell_box = bounding_box(&w.pos[grid.boundary_cells.particles(own)]);
+                fluid.collect(&grid.boundary_fluid[cell], f.pos, cell_box, s2);
+                *current = cell;
+            }
+            let pos = &w.pos[i];
+            let mut sum = F64x4::default();
+            for_each_batch(pos, fluid, s2, batch, |batch, len| {
+                let n = batch.gather(len, pos, fluid, |b, k, j| {
+                    (b.vx[k], b.vy[k], b.vz[k]) = (f.vel[j].x, f.vel[j].y, f.vel[j].z);
+                    b.mass[k] = f.mass[j];
+                });
+                for c in (0..n).step_by(LANES) {
+                    // v_ij = 0 - v_j
+                    let (rij, r2) = batch.separation(c);
+                    let grad = kernel.grad_factor(r2.sqrt());
+                    let mass = F64x4::load(&batch.mass, c);
+                    sum -= pair_rate(mass, &batch.velocity(c), &rij, grad);
+                }
+            });
+            sum.sum()
+        })
+        .collect()
 }

@@ -186,17 +186,6 @@ impl RateLanes {
     }
 }
 
-/// r_ab and |r_ab|^2 of the batch's entries `c..c + LANES`.
-#[inline(always)]
-fn separation(batch: &NeighbourBatch, c: usize) -> (Vector3<F64x4>, F64x4) {
-    let rab = Vector3::new(
-        F64x4::load(&batch.rx, c),
-        F64x4::load(&batch.ry, c),
-        F64x4::load(&batch.rz, c),
-    );
-    (rab, F64x4::load(&batch.r2, c))
-}
-
 /// The mass, density and P/rho^2 of the batch's entries `c..c + LANES`.
 #[inline(always)]
 fn neighbour(batch: &NeighbourBatch, c: usize) -> Neighbour<F64x4> {
@@ -228,13 +217,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         let (a, va) = (self.state.splat(), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
         for c in (0..n).step_by(LANES) {
-            let (rab, r2) = separation(b, c);
-            let vb = Vector3::new(
-                F64x4::load(&b.vx, c),
-                F64x4::load(&b.vy, c),
-                F64x4::load(&b.vz, c),
-            );
-            let vab = va - vb;
+            let (rab, r2) = b.separation(c);
+            let vab = va - b.velocity(c);
             let grad = self.kernel.grad_factor(r2.sqrt());
             let other = neighbour(b, c);
             let mut drho = continuity::pair_rate(other.mass, &vab, &rab, grad);
@@ -267,7 +251,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         let (a, va) = (self.state.splat(), splat3(self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
         for c in (0..n).step_by(LANES) {
-            let (rab, r2) = separation(b, c);
+            let (rab, r2) = b.separation(c);
             let grad = self.kernel.grad_factor(r2.sqrt());
             let wall = neighbour(b, c);
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);

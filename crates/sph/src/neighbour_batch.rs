@@ -27,6 +27,7 @@
 use crate::neighbour_grid::CellRanges;
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real};
+use nalgebra::Vector3;
 
 /// Entries of one batch, a multiple of [`LANES`].
 pub const CAPACITY: usize = 256;
@@ -108,6 +109,27 @@ impl NeighbourBatch {
             self.rho[k] = 1.0;
         }
         padded
+    }
+
+    /// r_ab and |r_ab|^2 of entries `c..c + LANES`.
+    #[inline(always)]
+    pub fn separation(&self, c: usize) -> (Vector3<F64x4>, F64x4) {
+        let rab = Vector3::new(
+            F64x4::load(&self.rx, c),
+            F64x4::load(&self.ry, c),
+            F64x4::load(&self.rz, c),
+        );
+        (rab, F64x4::load(&self.r2, c))
+    }
+
+    /// The velocities of entries `c..c + LANES`.
+    #[inline(always)]
+    pub fn velocity(&self, c: usize) -> Vector3<F64x4> {
+        Vector3::new(
+            F64x4::load(&self.vx, c),
+            F64x4::load(&self.vy, c),
+            F64x4::load(&self.vz, c),
+        )
     }
 }
 

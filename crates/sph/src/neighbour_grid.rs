@@ -255,6 +255,8 @@ pub struct NeighbourGrid {
     pub active_boundary_cell: Vec<u32>,
     /// Per active boundary cell: fluid ranges of its block.
     pub boundary_fluid: Vec<CellRanges>,
+    /// Per active boundary cell: the occupied boundary cell it is.
+    pub active_boundary_cells: Vec<u32>,
 }
 
 impl NeighbourGrid {
@@ -271,6 +273,7 @@ impl NeighbourGrid {
             active_boundary: Vec::new(),
             active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
+            active_boundary_cells: Vec::new(),
         };
         (grid, order)
     }
@@ -313,6 +316,7 @@ impl NeighbourGrid {
                 self.active_boundary_cell.push(k as u32);
             }
         }
+        self.active_boundary_cells = active;
         order
     }
 }
