@@ -10,10 +10,11 @@ use std::path::Path;
 
 /// Measured per thread on the 2-core reference machine (release build):
 /// fluid particle-steps per second, and boundary particles per second of the
-/// per-step boundary work (cases/valley.ron: 8.6 ms per step with 3,532
-/// fluid and 110,072 boundary particles; dambreak-box.ron: 11.3 ms with
-/// 4,800 and 37,416).
-pub const FLUID_STEPS_PER_S_PER_THREAD: f64 = 2.5e5;
+/// per-step boundary work, fitted to two whole runs with the batched pair
+/// loop (2026-12-17, d17f0cc, two threads; wall time over steps):
+/// cases/valley.ron, 7.52 ms per step with 4,982 fluid and 111,124 boundary
+/// particles; dambreak-box.ron, 6.07 ms with 4,800 and 37,416.
+pub const FLUID_STEPS_PER_S_PER_THREAD: f64 = 4.4e5;
 pub const BOUNDARY_STEPS_PER_S_PER_THREAD: f64 = 3.0e7;
 
 #[derive(Serialize)]
