@@ -13,8 +13,9 @@
 //! evaluated four pairs at a time ([`F64x4`]), each lane summing its own
 //! pairs, the four lanes added at the end. Every pair's terms are bit for bit
 //! what one pair at a time computes; only the order of the sum differs from
-//! a pair-by-pair loop (rounding: positions 1e-14 m apart after 1 s of the
-//! box dam break, README, Performance).
+//! a pair-by-pair loop (rounding, which the flow then amplifies: in the box
+//! dam break positions 9e-15 m apart at 0.5 s, 4e-12 m at 1 s, 9e-9 m at
+//! 2 s; README, Performance).
 
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;

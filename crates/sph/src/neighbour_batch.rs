@@ -6,7 +6,8 @@
 //! Candidates are found per cell, not per particle: the particles of a cell
 //! share their 3x3x3 block of 2h cells, and of the block only the particles
 //! within the support of the cell's bounding box can be anyone's neighbour
-//! (about three quarters of it). [`Candidates`] holds those, once per cell,
+//! (at most about three quarters of it: a cell grown by the support on every
+//! side is 20.6 of the block's 27 cell volumes). [`Candidates`] holds those, once per cell,
 //! as contiguous x, y, z arrays.
 //!
 //! Why a batch: the candidates are still about five times as many as the
@@ -32,8 +33,9 @@ use nalgebra::Vector3;
 /// Entries of one batch, a multiple of [`LANES`].
 pub const CAPACITY: usize = 256;
 
-/// The neighbours found so far (their indices into the other set), and the
-/// arrays the evaluation gathers their r_ab, |r_ab|^2 and fields into.
+/// The neighbours found so far (their numbers among the cell's
+/// [`Candidates`]), and the arrays the evaluation gathers their r_ab,
+/// |r_ab|^2 and fields into.
 pub struct NeighbourBatch {
     pub index: [u32; CAPACITY],
     pub rx: [f64; CAPACITY],
