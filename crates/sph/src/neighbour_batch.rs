@@ -162,24 +162,29 @@ const KEPT_LANES: [[u32; LANES]; 1 << LANES] = {
 /// group starting at any candidate can be read.
 #[derive(Clone, Debug, Default)]
 pub struct Candidates {
+    /// Entries `0..len` of these are the candidates; the arrays are longer
+    /// (kept from cell to cell, so that collecting allocates nothing).
     pub index: Vec<u32>,
     pub x: Vec<f64>,
     pub y: Vec<f64>,
     pub z: Vec<f64>,
+    len: usize,
 }
 
 impl Candidates {
     /// The number of candidates.
     pub fn len(&self) -> usize {
-        self.index.len()
+        self.len
     }
 
     pub fn is_empty(&self) -> bool {
-        self.index.is_empty()
+        self.len == 0
     }
 
     /// Replaces these with the particles of `pos_b` in `ranges` within the
     /// support of the box [`lo`, `hi`] (squared distance below `support2`).
+    /// Like the support test, without a branch on the distance: every
+    /// particle is written at the end, which moves on only if it is kept.
     ///
     /// Exact, not approximate: the distance to the box is computed with
     /// the same subtractions, squares and sums as the distance to any
@@ -192,11 +197,15 @@ impl Candidates {
         (lo, hi): (Vec3, Vec3),
         support2: f64,
     ) {
-        self.index.clear();
-        for c in [&mut self.x, &mut self.y, &mut self.z] {
-            c.clear();
+        let most = ranges.iter().map(|r| r.len()).sum::<usize>() + LANES;
+        if self.index.len() < most {
+            self.index.resize(most, 0);
+            for c in [&mut self.x, &mut self.y, &mut self.z] {
+                c.resize(most, 0.0);
+            }
         }
         let outside = |p: f64, lo: f64, hi: f64| (lo - p).max(p - hi).max(0.0);
+        let mut len = 0;
         for range in ranges.iter() {
             for (j, p) in range.clone().zip(&pos_b[range.clone()]) {
                 let d = Vec3::new(
@@ -204,17 +213,15 @@ impl Candidates {
                     outside(p.y, lo.y, hi.y),
                     outside(p.z, lo.z, hi.z),
                 );
-                if d.norm_squared() < support2 {
-                    self.index.push(j as u32);
-                    self.x.push(p.x);
-                    self.y.push(p.y);
-                    self.z.push(p.z);
-                }
+                self.index[len] = j as u32;
+                (self.x[len], self.y[len], self.z[len]) = (p.x, p.y, p.z);
+                len += usize::from(d.norm_squared() < support2);
             }
         }
         for c in [&mut self.x, &mut self.y, &mut self.z] {
-            c.extend([f64::INFINITY; LANES - 1]);
+            c[len..len + LANES - 1].fill(f64::INFINITY);
         }
+        self.len = len;
     }
 }
 
