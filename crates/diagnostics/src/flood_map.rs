@@ -12,6 +12,7 @@
 
 use crate::FluidSample;
 use crate::map_grid::MapGrid;
+use rayon::prelude::*;
 
 /// The water at one cell in the latest sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,11 +43,15 @@ pub struct FloodMaps {
     flux: Vec<f64>,
     count: Vec<u32>,
     touched: Vec<u32>,
-    /// Per-particle scratch: the cells it covers and their weights.
+    /// Scratch, per chunk of particles: (cell, depth, depth x speed) of each
+    /// particle's share of each cell it covers, in particle order.
     #[serde(skip)]
-    covered: Vec<(u32, f64)>,
+    spread: Vec<Vec<(u32, f64, f64)>>,
     samples: u64,
 }
+
+/// Particles per chunk of the parallel spreading.
+const CHUNK: usize = 1024;
 
 impl FloodMaps {
     /// A cell is wet when at least `min_particles` spread water onto it, and
@@ -65,7 +70,7 @@ impl FloodMaps {
             flux: vec![0.0; n],
             count: vec![0; n],
             touched: Vec::new(),
-            covered: Vec::new(),
+            spread: Vec::new(),
             samples: 0,
         }
     }
@@ -90,34 +95,50 @@ impl FloodMaps {
         let id = self.sample_id;
         let (time, offset) = (fluid.time, &fluid.offset);
         let per_area = 1.0 / (fluid.rho0 * grid.dem().cell_area());
-        for ((p, v), mass) in fluid.pos.iter().zip(fluid.vel).zip(fluid.mass) {
-            self.covered.clear();
-            let mut total = 0.0;
-            grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
-                let w = grid.weight(r2);
-                if w > 0.0 {
-                    self.covered.push((k as u32, w));
-                    total += w;
+        // Each particle's shares are computed in parallel, chunk by chunk,
+        // and added to the cells in particle order, as one loop would: the
+        // same sums, bit for bit, on any number of threads.
+        let n = fluid.pos.len();
+        self.spread.resize_with(n.div_ceil(CHUNK), Vec::new);
+        self.spread
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, shares)| {
+                shares.clear();
+                let mut covered: Vec<(u32, f64)> = Vec::new();
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    let (p, v, mass) = (&fluid.pos[i], &fluid.vel[i], fluid.mass[i]);
+                    covered.clear();
+                    let mut total = 0.0;
+                    grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
+                        let w = grid.weight(r2);
+                        if w > 0.0 {
+                            covered.push((k as u32, w));
+                            total += w;
+                        }
+                    });
+                    if total <= 0.0 {
+                        continue; // over NoData only (an edge wall): not on the map
+                    }
+                    let speed = v.norm();
+                    for &(k, w) in &covered {
+                        let d = mass * per_area * w / total;
+                        shares.push((k, d, d * speed));
+                    }
                 }
             });
-            if total <= 0.0 {
-                continue; // over NoData only (an edge wall): not on the map
+        for &(k, d, flux) in self.spread.iter().flatten() {
+            let k = k as usize;
+            if self.stamp[k] != id {
+                self.stamp[k] = id;
+                self.depth[k] = 0.0;
+                self.flux[k] = 0.0;
+                self.count[k] = 0;
+                self.touched.push(k as u32);
             }
-            let speed = v.norm();
-            for &(k, w) in &self.covered {
-                let k = k as usize;
-                let d = mass * per_area * w / total;
-                if self.stamp[k] != id {
-                    self.stamp[k] = id;
-                    self.depth[k] = 0.0;
-                    self.flux[k] = 0.0;
-                    self.count[k] = 0;
-                    self.touched.push(k as u32);
-                }
-                self.depth[k] += d;
-                self.flux[k] += d * speed;
-                self.count[k] += 1;
-            }
+            self.depth[k] += d;
+            self.flux[k] += flux;
+            self.count[k] += 1;
         }
         let t = time as f32;
         for &k in &self.touched {
