@@ -6,7 +6,7 @@
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::neighbour_batch::{Candidates, NeighbourBatch, bounding_box, for_each_batch};
+use crate::neighbour_batch::{Scratch, bounding_box, for_each_batch};
 use crate::simd::{F64x4, LANES, Real};
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -29,17 +29,20 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
     let (f, w, grid, kernel) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
     let s2 = sets.support2();
     let active = &grid.active_boundary;
-    let scratch = || (NeighbourBatch::boxed(), usize::MAX, Candidates::default());
     (0..active.len())
         .into_par_iter()
-        .map_init(scratch, |(batch, current, fluid), n| {
+        .map_init(Scratch::<1>::new, |scratch, n| {
             let (i, cell) = (active[n] as usize, grid.active_boundary_cell[n] as usize);
-            if *current != cell {
-                let own = grid.active_boundary_cells[cell] as usize;
-                let cell_box = bounding_box(&w.pos[grid.boundary_cells.particles(own)]);
-                fluid.collect(&grid.boundary_fluid[cell], f.pos, cell_box, s2);
-                *current = cell;
-            }
+            let own = || {
+                let u = grid.active_boundary_cells[cell] as usize;
+                bounding_box(&w.pos[grid.boundary_cells.particles(u)])
+            };
+            scratch.enter(cell, own, [(&grid.boundary_fluid[cell], f.pos)], s2);
+            let Scratch {
+                batch,
+                candidates: [fluid],
+                ..
+            } = scratch;
             let pos = &w.pos[i];
             let mut sum = F64x4::default();
             for_each_batch(pos, fluid, s2, batch, |batch, len| {

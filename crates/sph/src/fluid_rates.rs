@@ -22,7 +22,7 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::SmoothingKernel;
 use crate::momentum::{ForcePower, MomentumSums, MomentumTerms, Neighbour, Particle};
-use crate::neighbour_batch::{Candidates, NeighbourBatch, bounding_box, for_each_batch};
+use crate::neighbour_batch::{Candidates, NeighbourBatch, Scratch, bounding_box, for_each_batch};
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real, splat3};
 use nalgebra::Vector3;
@@ -69,9 +69,17 @@ fn fluid_rates_with<K: SmoothingKernel>(
         .zip(out.acc.par_iter_mut())
         .zip(out.power.par_iter_mut())
         .enumerate()
-        .map_init(Worker::new, |worker, (a, ((rate, acc), work))| {
+        .map_init(Scratch::<2>::new, |scratch, (a, ((rate, acc), work))| {
             let cell = grid.fluid_cell_of[a] as usize;
-            worker.candidates_of(cell, sets);
+            scratch.enter(
+                cell,
+                || bounding_box(&f.pos[grid.fluid_cells.particles(cell)]),
+                [
+                    (&grid.fluid_fluid[cell], f.pos),
+                    (&grid.fluid_boundary[cell], b.pos),
+                ],
+                s2,
+            );
             let me = ParticleA {
                 kernel: k,
                 terms,
@@ -83,12 +91,11 @@ fn fluid_rates_with<K: SmoothingKernel>(
                 },
             };
             let mut sums = RateLanes::default();
-            let Worker {
+            let Scratch {
                 batch,
-                fluid,
-                walls,
+                candidates: [fluid, walls],
                 ..
-            } = worker;
+            } = scratch;
             // The particle finds itself: r_ab = 0, v_ab = 0, no share in
             // either equation, and not an interaction.
             let mut pairs = for_each_batch(me.pos, fluid, s2, batch, |batch, n| {
@@ -103,43 +110,6 @@ fn fluid_rates_with<K: SmoothingKernel>(
             pairs
         })
         .sum()
-}
-
-/// One worker's scratch: its batch, and the candidates of the cell it is in.
-struct Worker {
-    batch: Box<NeighbourBatch>,
-    /// The occupied fluid cell `fluid` and `walls` are for.
-    cell: usize,
-    fluid: Candidates,
-    walls: Candidates,
-}
-
-impl Worker {
-    fn new() -> Self {
-        Self {
-            batch: NeighbourBatch::boxed(),
-            cell: usize::MAX,
-            fluid: Candidates::default(),
-            walls: Candidates::default(),
-        }
-    }
-
-    /// Makes `fluid` and `walls` the candidates of fluid cell `cell` (once
-    /// per cell: the particles of a cell come one after the other).
-    #[inline(always)]
-    fn candidates_of<K: SmoothingKernel>(&mut self, cell: usize, sets: &PairSets<'_, K>) {
-        if self.cell == cell {
-            return;
-        }
-        let grid = sets.grid;
-        let cell_box = bounding_box(&sets.fluid.pos[grid.fluid_cells.particles(cell)]);
-        let s2 = sets.support2();
-        self.fluid
-            .collect(&grid.fluid_fluid[cell], sets.fluid.pos, cell_box, s2);
-        self.walls
-            .collect(&grid.fluid_boundary[cell], sets.boundary.pos, cell_box, s2);
-        self.cell = cell;
-    }
 }
 
 /// The fluid particle a whose rates are summed, and the run's constants.

@@ -225,6 +225,54 @@ impl Candidates {
     }
 }
 
+/// A worker's scratch for a batched pair loop over the particles of one
+/// set: its batch, and the candidates in `N` other sets (or the same) of the
+/// cell it is in. The particles of a cell come one after the other, so the
+/// candidates are collected once per cell ([`Scratch::enter`]).
+pub struct Scratch<const N: usize> {
+    pub batch: Box<NeighbourBatch>,
+    pub candidates: [Candidates; N],
+    /// The cell `candidates` are of.
+    cell: usize,
+}
+
+impl<const N: usize> Scratch<N> {
+    pub fn new() -> Self {
+        Self {
+            batch: NeighbourBatch::boxed(),
+            candidates: std::array::from_fn(|_| Candidates::default()),
+            cell: usize::MAX,
+        }
+    }
+
+    /// Makes `candidates[s]` those of `blocks[s]` (a block's ranges and the
+    /// positions they index) for the cell numbered `cell`, whose own
+    /// particles are at `own`, unless they already are.
+    #[inline(always)]
+    pub fn enter(
+        &mut self,
+        cell: usize,
+        own: impl FnOnce() -> (Vec3, Vec3),
+        blocks: [(&CellRanges, &[Vec3]); N],
+        support2: f64,
+    ) {
+        if self.cell == cell {
+            return;
+        }
+        let cell_box = own();
+        for (candidates, (ranges, pos)) in self.candidates.iter_mut().zip(blocks) {
+            candidates.collect(ranges, pos, cell_box, support2);
+        }
+        self.cell = cell;
+    }
+}
+
+impl<const N: usize> Default for Scratch<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// The box around `pos` (its smallest and largest coordinates).
 pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
     let inf = Vec3::repeat(f64::INFINITY);
