@@ -6,8 +6,8 @@
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::neighbour_batch::{Scratch, bounding_box, for_each_batch};
-use crate::simd::{F64x4, LANES, Real};
+use crate::neighbour_batch::{Fields, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3};
+use crate::simd::{F64x4, LANES, Real, splat3};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -45,17 +45,18 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
             } = scratch;
             let pos = &w.pos[i];
             let mut sum = F64x4::default();
+            let pi = splat3(pos);
+            let (Some(f), Some(candidates)) = (Fields::new(f), fluid.arrays()) else {
+                return 0.0;
+            };
             for_each_batch(pos, fluid, s2, batch, |batch, len| {
-                let n = batch.gather(len, pos, fluid, |b, k, j| {
-                    (b.vx[k], b.vy[k], b.vz[k]) = (f.vel[j].x, f.vel[j].y, f.vel[j].z);
-                    b.mass[k] = f.mass[j];
-                });
-                for c in (0..n).step_by(LANES) {
+                for k in (0..len).step_by(LANES) {
+                    let g = batch.group(k, len, &candidates, &pi);
+                    let j = f.clamp(g.j);
+                    let grad = kernel.grad_factor(g.r2.sqrt());
+                    let mass = lanes_of(f.mass, j) * g.present;
                     // v_ij = 0 - v_j
-                    let (rij, r2) = batch.separation(c);
-                    let grad = kernel.grad_factor(r2.sqrt());
-                    let mass = F64x4::load(&batch.mass, c);
-                    sum -= pair_rate(mass, &batch.velocity(c), &rij, grad);
+                    sum -= pair_rate(mass, &lanes_of3(f.vel, j), &g.rab, grad);
                 }
             });
             sum.sum()

@@ -22,7 +22,9 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::SmoothingKernel;
 use crate::momentum::{ForcePower, MomentumSums, MomentumTerms, Neighbour, Particle};
-use crate::neighbour_batch::{Candidates, NeighbourBatch, Scratch, bounding_box, for_each_batch};
+use crate::neighbour_batch::{
+    Candidates, Fields, NeighbourBatch, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3,
+};
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real, splat3};
 use nalgebra::Vector3;
@@ -157,41 +159,34 @@ impl RateLanes {
     }
 }
 
-/// The mass, density and P/rho^2 of the batch's entries `c..c + LANES`.
-#[inline(always)]
-fn neighbour(batch: &NeighbourBatch, c: usize) -> Neighbour<F64x4> {
-    Neighbour {
-        mass: F64x4::load(&batch.mass, c),
-        rho: F64x4::load(&batch.rho, c),
-        p_over_rho2: F64x4::load(&batch.p_over_rho2, c),
-    }
-}
-
 impl<K: SmoothingKernel> ParticleA<'_, K> {
     /// The batch's fluid neighbours' shares of a's continuity (with
     /// diffusion) and momentum, the batch's entries `0..len`.
     #[inline(always)]
     fn fluid_pairs(
         &self,
-        batch: &mut NeighbourBatch,
+        batch: &NeighbourBatch,
         len: usize,
         candidates: &Candidates,
         f: &SetView<'_>,
         diffusion: Option<&DensityDiffusion>,
         sums: &mut RateLanes,
     ) {
-        let n = batch.gather(len, self.pos, candidates, |b, k, j| {
-            (b.vx[k], b.vy[k], b.vz[k]) = (f.vel[j].x, f.vel[j].y, f.vel[j].z);
-            (b.rho[k], b.mass[k], b.p_over_rho2[k]) = (f.rho[j], f.mass[j], f.p_over_rho2[j]);
-        });
-        let b = &*batch;
-        let (a, va) = (self.state.splat(), splat3(self.vel));
+        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
-        for c in (0..n).step_by(LANES) {
-            let (rab, r2) = b.separation(c);
-            let vab = va - b.velocity(c);
+        let (Some(f), Some(candidates)) = (Fields::new(f), candidates.arrays()) else {
+            return;
+        };
+        for k in (0..len).step_by(LANES) {
+            let g = batch.group(k, len, &candidates, &pa);
+            let (rab, r2, j) = (g.rab, g.r2, f.clamp(g.j));
+            let vab = va - lanes_of3(f.vel, j);
             let grad = self.kernel.grad_factor(r2.sqrt());
-            let other = neighbour(b, c);
+            let other = Neighbour {
+                mass: lanes_of(f.mass, j) * g.present,
+                rho: lanes_of(f.rho, j),
+                p_over_rho2: lanes_of(f.p_over_rho2, j),
+            };
             let mut drho = continuity::pair_rate(other.mass, &vab, &rab, grad);
             if let Some(d) = diffusion {
                 drho += d.pair(a.rho, other.rho, other.mass, &rab, r2, grad);
@@ -209,22 +204,26 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
     #[inline(always)]
     fn wall_pairs(
         &self,
-        batch: &mut NeighbourBatch,
+        batch: &NeighbourBatch,
         len: usize,
         candidates: &Candidates,
         w: &SetView<'_>,
         sums: &mut RateLanes,
     ) {
-        let n = batch.gather(len, self.pos, candidates, |b, k, j| {
-            (b.rho[k], b.mass[k], b.p_over_rho2[k]) = (w.rho[j], w.mass[j], w.p_over_rho2[j]);
-        });
-        let b = &*batch;
-        let (a, va) = (self.state.splat(), splat3(self.vel));
+        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
-        for c in (0..n).step_by(LANES) {
-            let (rab, r2) = b.separation(c);
+        let (Some(w), Some(candidates)) = (Fields::new(w), candidates.arrays()) else {
+            return;
+        };
+        for k in (0..len).step_by(LANES) {
+            let g = batch.group(k, len, &candidates, &pa);
+            let (rab, r2, j) = (g.rab, g.r2, w.clamp(g.j));
             let grad = self.kernel.grad_factor(r2.sqrt());
-            let wall = neighbour(b, c);
+            let wall = Neighbour {
+                mass: lanes_of(w.mass, j) * g.present,
+                rho: lanes_of(w.rho, j),
+                p_over_rho2: lanes_of(w.p_over_rho2, j),
+            };
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
             let factors = self.terms.pair_factors(a, wall, r2, grad, va.dot(&rab), mu);
             sums.add(drho, &rab, factors);

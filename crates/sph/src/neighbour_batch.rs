@@ -1,4 +1,4 @@
-//! One particle's neighbours within the support, gathered from its
+//! One particle's neighbours within the support, found among its
 //! candidates into a fixed-size batch, so that the pair terms can be
 //! evaluated [`LANES`] pairs at a time (SIMD) instead of one pair after
 //! another.
@@ -17,14 +17,22 @@
 //! pair that only independent pairs side by side can hide. So the test
 //! writes every candidate's number at the end of the batch and moves the end
 //! on only when the candidate is inside the support; the evaluation then
-//! gathers the neighbours' r_ab and fields into contiguous arrays and runs
-//! over them [`LANES`] at a time ([`crate::simd::F64x4`]), with no branch
+//! takes the neighbours [`LANES`] at a time ([`NeighbourBatch::group`]):
+//! each field of the four is loaded straight into one vector
+//! ([`crate::simd::F64x4`], [`lanes_of`]), and the terms run with no branch
 //! and one running sum per lane.
 //!
-//! The evaluation sees the batch padded to a whole number of lanes with
-//! entries whose every pair term is exactly zero ([`NeighbourBatch::gather`]).
-//! They are not counted as interactions.
+//! In the last group of a batch, the lanes past the end read some other
+//! candidate (a real particle, so every term is finite) and a lane mask
+//! zeroes their mass, and so every one of their pair terms. They are not
+//! counted as interactions.
+//!
+//! (Loading each field of four neighbours into a vector replaced copying
+//! them, one scalar at a time, into contiguous arrays for the evaluation:
+//! ten stores per pair, and this CPU does one store per cycle. Same
+//! numbers, bit for bit; README, Performance.)
 
+use crate::interaction::SetView;
 use crate::neighbour_grid::CellRanges;
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real};
@@ -33,106 +41,143 @@ use nalgebra::Vector3;
 /// Entries of one batch, a multiple of [`LANES`].
 pub const CAPACITY: usize = 256;
 
-/// The neighbours found so far (their numbers among the cell's
-/// [`Candidates`]), and the arrays the evaluation gathers their r_ab,
-/// |r_ab|^2 and fields into.
+/// The neighbours found so far: their numbers among the cell's
+/// [`Candidates`].
 pub struct NeighbourBatch {
     pub index: [u32; CAPACITY],
-    pub rx: [f64; CAPACITY],
-    pub ry: [f64; CAPACITY],
-    pub rz: [f64; CAPACITY],
-    pub r2: [f64; CAPACITY],
-    pub vx: [f64; CAPACITY],
-    pub vy: [f64; CAPACITY],
-    pub vz: [f64; CAPACITY],
-    pub rho: [f64; CAPACITY],
-    pub mass: [f64; CAPACITY],
-    pub p_over_rho2: [f64; CAPACITY],
+}
+
+/// One lane group of a batch's neighbours: their indices in their set, a
+/// lane mask (1 for a neighbour; 0 for a lane past the end, which reads
+/// some other candidate, a real particle, whose terms the mask zeroes
+/// through its mass), r_ab and |r_ab|^2.
+pub struct LaneGroup {
+    pub j: [usize; LANES],
+    pub present: F64x4,
+    pub rab: Vector3<F64x4>,
+    pub r2: F64x4,
 }
 
 impl NeighbourBatch {
-    /// A batch on the heap (about 21 KiB), made once per worker and reused.
+    /// A batch on the heap, made once per worker and reused.
     pub fn boxed() -> Box<Self> {
-        let zeros = [0.0; CAPACITY];
         Box::new(Self {
             index: [0; CAPACITY],
-            rx: zeros,
-            ry: zeros,
-            rz: zeros,
-            r2: zeros,
-            vx: zeros,
-            vy: zeros,
-            vz: zeros,
-            rho: zeros,
-            mass: zeros,
-            p_over_rho2: zeros,
         })
     }
 
-    /// Gathers entry k's r_ab = `pos_a - r_b` of candidate `index[k]` of
-    /// `candidates`, its |r_ab|^2, and (through `fields(batch, k, j)`, with
-    /// j the neighbour's index in its set) the neighbour's own fields, for k
-    /// in `0..len`; then pads the arrays to a whole number of lanes with
-    /// entries whose every pair term is zero (r_ab = 0, |r_ab|^2 = 0, v = 0,
-    /// m = 0, P/rho^2 = 0, rho = 1 so that nothing divides by zero). Returns
-    /// the padded length.
+    /// Lane group `k..k + LANES` of the `len` entries found among
+    /// `candidates`, seen from particle a at `pa` (in every lane). Its r_ab
+    /// are the arithmetic of the support test ([`for_each_batch`]) on the
+    /// same numbers, so the same bits. The caller multiplies the
+    /// neighbours' masses by `present`, which makes every pair term of a
+    /// lane past the end zero.
     #[inline(always)]
-    pub fn gather(
-        &mut self,
+    pub fn group(
+        &self,
+        k: usize,
         len: usize,
-        pos_a: &Vec3,
-        candidates: &Candidates,
-        mut fields: impl FnMut(&mut Self, usize, usize),
-    ) -> usize {
-        let len = len.min(CAPACITY);
+        candidates: &CandidateArrays<'_>,
+        pa: &Vector3<F64x4>,
+    ) -> LaneGroup {
         let c = candidates;
-        for k in 0..len {
-            let i = self.index[k] as usize;
-            let rab = pos_a - Vec3::new(c.x[i], c.y[i], c.z[i]);
-            (self.rx[k], self.ry[k], self.rz[k]) = (rab.x, rab.y, rab.z);
-            self.r2[k] = rab.norm_squared();
-            fields(self, k, c.index[i] as usize);
-        }
-        let padded = len.div_ceil(LANES) * LANES;
-        for k in len..padded {
-            for a in [
-                &mut self.rx,
-                &mut self.ry,
-                &mut self.rz,
-                &mut self.r2,
-                &mut self.vx,
-                &mut self.vy,
-                &mut self.vz,
-                &mut self.mass,
-                &mut self.p_over_rho2,
-            ] {
-                a[k] = 0.0;
-            }
-            self.rho[k] = 1.0;
-        }
-        padded
-    }
-
-    /// r_ab and |r_ab|^2 of entries `c..c + LANES`.
-    #[inline(always)]
-    pub fn separation(&self, c: usize) -> (Vector3<F64x4>, F64x4) {
-        let rab = Vector3::new(
-            F64x4::load(&self.rx, c),
-            F64x4::load(&self.ry, c),
-            F64x4::load(&self.rz, c),
+        // Entries past the end hold whatever an earlier group left there:
+        // clamped (a no-op for the others), they are some candidate, a real
+        // particle, and masked off.
+        let found: &[u32; LANES] = self.index[k..k + LANES].try_into().expect("a lane group");
+        let entry = found.map(|e| (e as usize).min(c.last));
+        let pb = Vector3::new(
+            F64x4(entry.map(|e| c.x[e])),
+            F64x4(entry.map(|e| c.y[e])),
+            F64x4(entry.map(|e| c.z[e])),
         );
-        (rab, F64x4::load(&self.r2, c))
+        let rab = pa - pb;
+        LaneGroup {
+            j: entry.map(|e| c.index[e] as usize),
+            present: F64x4(std::array::from_fn(|l| f64::from(u8::from(k + l < len)))),
+            r2: rab.dot(&rab),
+            rab,
+        }
+    }
+}
+
+/// A cell's candidates cut to their number: an entry clamped to the last
+/// (a no-op for an entry found) needs no bounds check per array and lane.
+pub struct CandidateArrays<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    index: &'a [u32],
+    last: usize,
+}
+
+impl Candidates {
+    /// The arrays of the candidates, if there are any.
+    #[inline(always)]
+    pub fn arrays(&self) -> Option<CandidateArrays<'_>> {
+        let n = self.len;
+        Some(CandidateArrays {
+            x: &self.x[..n],
+            y: &self.y[..n],
+            z: &self.z[..n],
+            index: &self.index[..n],
+            last: n.checked_sub(1)?,
+        })
+    }
+}
+
+/// A set's fields the pair terms read, cut to one length, so that an index
+/// clamped to it once ([`Fields::clamp`], a no-op for a real index) needs no
+/// bounds check per field. Walls have no velocity (`vel` is empty).
+pub struct Fields<'a> {
+    pub vel: &'a [Vec3],
+    pub rho: &'a [f64],
+    pub mass: &'a [f64],
+    pub p_over_rho2: &'a [f64],
+    last: usize,
+}
+
+impl<'a> Fields<'a> {
+    /// The fields of `set`, if it has any particle.
+    #[inline(always)]
+    pub fn new(set: &SetView<'a>) -> Option<Self> {
+        let n = set.mass.len();
+        let vel = if set.vel.is_empty() {
+            set.vel
+        } else {
+            &set.vel[..n]
+        };
+        Some(Self {
+            vel,
+            rho: &set.rho[..n],
+            mass: &set.mass[..n],
+            p_over_rho2: &set.p_over_rho2[..n],
+            last: n.checked_sub(1)?,
+        })
     }
 
-    /// The velocities of entries `c..c + LANES`.
+    /// The indices `j`, each at most the last particle's.
     #[inline(always)]
-    pub fn velocity(&self, c: usize) -> Vector3<F64x4> {
-        Vector3::new(
-            F64x4::load(&self.vx, c),
-            F64x4::load(&self.vy, c),
-            F64x4::load(&self.vz, c),
-        )
+    pub fn clamp(&self, j: [usize; LANES]) -> [usize; LANES] {
+        j.map(|j| j.min(self.last))
     }
+}
+
+/// One f64 of each of four particles: `values[j[l]]` in lane l.
+#[inline(always)]
+pub fn lanes_of(values: &[f64], j: [usize; LANES]) -> F64x4 {
+    F64x4(j.map(|j| values[j]))
+}
+
+/// One vector of each of four particles, as a vector of lanes.
+#[inline(always)]
+pub fn lanes_of3(values: &[Vec3], j: [usize; LANES]) -> Vector3<F64x4> {
+    let v = j.map(|j| &values[j]);
+    Vector3::new(
+        F64x4(v.map(|v| v.x)),
+        F64x4(v.map(|v| v.y)),
+        F64x4(v.map(|v| v.z)),
+    )
 }
 
 /// For each 4-bit mask of the candidates of a lane group inside the
@@ -204,7 +249,19 @@ impl Candidates {
                 c.resize(most, 0.0);
             }
         }
-        let outside = |p: f64, lo: f64, hi: f64| (lo - p).max(p - hi).max(0.0);
+        // max as a comparison (one instruction; f64::max also handles NaN).
+        let max = |a: f64, b: f64| if a > b { a } else { b };
+        let outside = |p: f64, lo: f64, hi: f64| max(max(lo - p, p - hi), 0.0);
+        // The arrays cut to `most` and the end clamped to the last entry (a
+        // no-op: the end never passes the particles visited) need no bounds
+        // check per write.
+        let last = most - 1;
+        let (index, x, y, z) = (
+            &mut self.index[..most],
+            &mut self.x[..most],
+            &mut self.y[..most],
+            &mut self.z[..most],
+        );
         let mut len = 0;
         for range in ranges.iter() {
             for (j, p) in range.clone().zip(&pos_b[range.clone()]) {
@@ -213,8 +270,9 @@ impl Candidates {
                     outside(p.y, lo.y, hi.y),
                     outside(p.z, lo.z, hi.z),
                 );
-                self.index[len] = j as u32;
-                (self.x[len], self.y[len], self.z[len]) = (p.x, p.y, p.z);
+                let at = len.min(last);
+                index[at] = j as u32;
+                (x[at], y[at], z[at]) = (p.x, p.y, p.z);
                 len += usize::from(d.norm_squared() < support2);
             }
         }
@@ -292,9 +350,9 @@ pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
 /// (`KEPT_LANES`), the end of the batch moving on by their number. No
 /// branch depends on a distance, and only numbers are written: the
 /// evaluation recomputes r_ab of the few that are inside
-/// ([`NeighbourBatch::gather`], the same arithmetic, so the same bits). The
-/// last group may read past the last candidate (into the padding); those
-/// lanes are masked off.
+/// ([`NeighbourBatch::group`], the same arithmetic, so the same bits). The
+/// last group may read past the last candidate, into the padding at
+/// infinity, which is never inside the support.
 #[inline(always)]
 pub fn for_each_batch(
     pos_a: &Vec3,
@@ -310,22 +368,29 @@ pub fn for_each_batch(
         F64x4::splat(pos_a.y),
         F64x4::splat(pos_a.z),
     );
-    let (x, y, z) = (&candidates.x, &candidates.y, &candidates.z);
-    let n = candidates.len();
-    for start in (0..n).step_by(LANES) {
+    // Whole lane groups: the arrays have room for the last one (see
+    // [`Candidates`]), and cut to it, each group needs no bounds check.
+    let groups = candidates.len().div_ceil(LANES) * LANES;
+    let (x, y, z) = (
+        candidates.x[..groups].chunks_exact(LANES),
+        candidates.y[..groups].chunks_exact(LANES),
+        candidates.z[..groups].chunks_exact(LANES),
+    );
+    for (g, ((x, y), z)) in x.zip(y).zip(z).enumerate() {
+        let start = g * LANES;
         if len > CAPACITY - LANES {
             evaluate(batch, len);
             found += len as u64;
             len = 0;
         }
         let (dx, dy, dz) = (
-            xa - F64x4::load(x, start),
-            ya - F64x4::load(y, start),
-            za - F64x4::load(z, start),
+            xa - F64x4::from_slice(x),
+            ya - F64x4::from_slice(y),
+            za - F64x4::from_slice(z),
         );
+        // Past the last candidate the arrays are at infinity: r2 = inf, out.
         let r2 = dx * dx + dy * dy + dz * dz;
-        let in_range = (1usize << (n - start).min(LANES)) - 1;
-        let mask = r2.lt_mask(support2) & in_range;
+        let mask = r2.lt_mask(support2);
         let lanes = KEPT_LANES[mask];
         let slots: &mut [u32; LANES] = (&mut batch.index[len..len + LANES])
             .try_into()
@@ -347,12 +412,12 @@ mod tests {
     use super::*;
     use crate::neighbour_grid::tests::pseudo_random_points;
     use crate::neighbour_grid::{CellLattice, cell_of_particle, for_each_neighbour, sort_by_cell};
+    use crate::simd::splat3;
 
     /// The batches hold exactly the neighbours `for_each_neighbour` visits,
-    /// in the same order, with their r_ab and r^2 bit for bit, and padding
-    /// that is zero.
+    /// in the same order, and lanes past the end are masked off.
     #[test]
-    fn batches_hold_exactly_the_neighbours_and_zero_padding() {
+    fn batches_hold_exactly_the_neighbours_and_mask_the_rest() {
         // Dense enough that some particles have more than one batch of neighbours.
         let pts = pseudo_random_points(20000, 99, Vec3::new(0.6, 0.6, 0.6));
         let support = 0.1;
@@ -376,16 +441,20 @@ mod tests {
             });
             let mut got = Vec::new();
             let found = for_each_batch(&sorted[a], &candidates, s2, &mut batch, |b, len| {
-                let padded = b.gather(len, &sorted[a], &candidates, |b, k, j| b.mass[k] = j as f64);
-                assert_eq!(padded % LANES, 0);
-                assert!(padded < len + LANES);
-                for k in 0..padded {
-                    let rab = Vec3::new(b.rx[k], b.ry[k], b.rz[k]);
-                    if k >= len {
-                        let padding = (rab, b.r2[k], b.mass[k], b.rho[k]);
-                        assert_eq!(padding, (Vec3::zeros(), 0.0, 0.0, 1.0));
-                    } else {
-                        got.push((b.mass[k] as u32, rab, b.r2[k]));
+                for k in (0..len).step_by(LANES) {
+                    let arrays = candidates.arrays().expect("candidates");
+                    let g = b.group(k, len, &arrays, &splat3(&sorted[a]));
+                    for l in 0..LANES {
+                        let (j, rab) =
+                            (g.j[l], Vec3::new(g.rab.x.0[l], g.rab.y.0[l], g.rab.z.0[l]));
+                        if k + l < len {
+                            assert_eq!(g.present.0[l], 1.0);
+                            assert_eq!(g.r2.0[l], rab.norm_squared());
+                            got.push((j as u32, rab, g.r2.0[l]));
+                        } else {
+                            assert_eq!(g.present.0[l], 0.0, "past the end");
+                            assert!(candidates.index[..candidates.len()].contains(&(j as u32)));
+                        }
                     }
                 }
             });

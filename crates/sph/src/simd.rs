@@ -63,10 +63,10 @@ pub const LANES: usize = 4;
 pub struct F64x4(pub [f64; LANES]);
 
 impl F64x4 {
-    /// Lanes `array[at..at + 4]`.
+    /// The lanes of a slice of exactly four.
     #[inline(always)]
-    pub fn load(array: &[f64], at: usize) -> Self {
-        Self(array[at..at + LANES].try_into().expect("four lanes"))
+    pub fn from_slice(lanes: &[f64]) -> Self {
+        Self(lanes.try_into().expect("four lanes"))
     }
 
     /// Bit l set where lane l is below `bound`.
@@ -190,7 +190,7 @@ mod tests {
         }));
         assert_eq!(F64x4([1.0, 2.0, 3.0, 4.0]).sum(), 10.0);
         assert_eq!(
-            F64x4::load(&[9.0, 1.0, 2.0, 3.0, 4.0], 1),
+            F64x4::from_slice(&[9.0, 1.0, 2.0, 3.0, 4.0][1..]),
             F64x4([1.0, 2.0, 3.0, 4.0])
         );
         let v: Vector3<F64x4> = Vector3::new(a, b, a);
