@@ -94,7 +94,7 @@ impl NeighbourBatch {
         let rab = pa - pb;
         LaneGroup {
             j: entry.map(|e| c.index[e] as usize),
-            present: F64x4(std::array::from_fn(|l| f64::from(u8::from(k + l < len)))),
+            present: PRESENT[(len - k).min(LANES)],
             r2: rab.dot(&rab),
             rab,
         }
@@ -179,6 +179,21 @@ pub fn lanes_of3(values: &[Vec3], j: [usize; LANES]) -> Vector3<F64x4> {
         F64x4(v.map(|v| v.z)),
     )
 }
+
+/// The lane mask of a group with `m` entries found: 1 in its first `m` lanes.
+const PRESENT: [F64x4; LANES + 1] = {
+    let mut table = [F64x4([0.0; LANES]); LANES + 1];
+    let mut m = 0;
+    while m <= LANES {
+        let mut lane = 0;
+        while lane < m {
+            table[m].0[lane] = 1.0;
+            lane += 1;
+        }
+        m += 1;
+    }
+    table
+};
 
 /// For each 4-bit mask of the candidates of a lane group inside the
 /// support, the lanes that are, first (the rest is never read).
