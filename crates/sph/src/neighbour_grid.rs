@@ -58,8 +58,8 @@ impl CellLattice {
     }
 }
 
-/// Up to nine contiguous ranges of particle indices: the particles of one set
-/// in the 3x3x3 block of cells around a cell.
+/// Up to nine contiguous ranges of indices: the particles of one set in the
+/// 3x3x3 block of cells around a cell, or the occupied cells they are in.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CellRanges {
     len: u8,
@@ -115,12 +115,20 @@ impl OccupiedCells {
 
     /// The particle ranges of this set in the 3x3x3 block around cell `c`.
     pub fn block(&self, lattice: &CellLattice, c: [u64; 3]) -> CellRanges {
-        let mut out = CellRanges::default();
+        self.block_with_cells(lattice, c).0
+    }
+
+    /// The particle ranges of this set in the 3x3x3 block around cell `c`,
+    /// and the ranges of occupied cells they are the particles of.
+    pub fn block_with_cells(&self, lattice: &CellLattice, c: [u64; 3]) -> (CellRanges, CellRanges) {
+        let (mut particles, mut cells) = (CellRanges::default(), CellRanges::default());
         self.block_columns(lattice, c, |u0, u1| {
-            out.ranges[out.len as usize] = (self.starts[u0], self.starts[u1]);
-            out.len += 1;
+            particles.ranges[particles.len as usize] = (self.starts[u0], self.starts[u1]);
+            particles.len += 1;
+            cells.ranges[cells.len as usize] = (u0 as u32, u1 as u32);
+            cells.len += 1;
         });
-        out
+        (particles, cells)
     }
 
     /// Cell coordinates of occupied cell `u`.
@@ -131,17 +139,6 @@ impl OccupiedCells {
     /// The particles of occupied cell `u`.
     pub fn particles(&self, u: usize) -> std::ops::Range<usize> {
         self.starts[u] as usize..self.starts[u + 1] as usize
-    }
-
-    /// Calls `f(u)` for every occupied cell `u` of this set in the 3x3x3
-    /// block around cell `c`.
-    pub fn for_each_cell_in_block(
-        &self,
-        lattice: &CellLattice,
-        c: [u64; 3],
-        mut f: impl FnMut(u32),
-    ) {
-        self.block_columns(lattice, c, |u0, u1| (u0..u1).for_each(|u| f(u as u32)));
     }
 }
 
@@ -257,6 +254,9 @@ pub struct NeighbourGrid {
     pub boundary_fluid: Vec<CellRanges>,
     /// Per active boundary cell: the occupied boundary cell it is.
     pub active_boundary_cells: Vec<u32>,
+    /// Per occupied boundary cell: seen by a fluid cell this step (kept from
+    /// step to step, so that marking allocates nothing).
+    boundary_cell_seen: Vec<bool>,
 }
 
 impl NeighbourGrid {
@@ -274,6 +274,7 @@ impl NeighbourGrid {
             active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
             active_boundary_cells: Vec::new(),
+            boundary_cell_seen: Vec::new(),
         };
         (grid, order)
     }
@@ -286,24 +287,27 @@ impl NeighbourGrid {
         self.fluid_cells = cells;
         let lattice = &self.lattice;
         let (fc, bc) = (&self.fluid_cells, &self.boundary_cells);
-        (self.fluid_fluid, self.fluid_boundary) = (0..fc.cell_count())
+        let boundary_cells_seen: Vec<CellRanges>;
+        (self.fluid_fluid, (self.fluid_boundary, boundary_cells_seen)) = (0..fc.cell_count())
             .into_par_iter()
             .map(|u| {
                 let c = fc.coords(lattice, u);
-                (fc.block(lattice, c), bc.block(lattice, c))
+                (fc.block(lattice, c), bc.block_with_cells(lattice, c))
             })
             .unzip();
-        // Boundary cells seen by some fluid cell (each seen up to 27 times).
-        let mut active: Vec<u32> = (0..fc.cell_count())
-            .into_par_iter()
-            .flat_map_iter(|u| {
-                let mut seen = Vec::new();
-                bc.for_each_cell_in_block(lattice, fc.coords(lattice, u), |b| seen.push(b));
-                seen
-            })
+        // Boundary cells seen by some fluid cell (each seen up to 27 times):
+        // marked, then listed in order (ascending, each once).
+        let seen = &mut self.boundary_cell_seen;
+        seen.clear();
+        seen.resize(bc.cell_count(), false);
+        for cells in &boundary_cells_seen {
+            for run in cells.iter() {
+                seen[run].fill(true);
+            }
+        }
+        let active: Vec<u32> = (seen.iter().enumerate())
+            .filter_map(|(u, &s)| s.then_some(u as u32))
             .collect();
-        active.par_sort_unstable();
-        active.dedup();
         self.boundary_fluid = active
             .par_iter()
             .map(|&u| fc.block(lattice, bc.coords(lattice, u as usize)))
@@ -382,6 +386,49 @@ pub(crate) mod tests {
                 .filter(|&b| (sorted[a] - sorted[b]).norm_squared() < support * support)
                 .collect();
             assert_eq!(found, brute);
+        }
+    }
+
+    /// The active boundary is exactly the boundary particles whose cell is
+    /// within one cell of a fluid particle's, in ascending order, and so
+    /// holds every boundary particle within the support of some fluid
+    /// particle; the block of every fluid cell holds the fluid around it.
+    #[test]
+    fn the_active_boundary_is_every_boundary_cell_next_to_fluid() {
+        let support = 0.1;
+        let lattice = CellLattice::new(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), support);
+        let walls = pseudo_random_points(4000, 7, Vec3::new(1.0, 1.0, 1.0));
+        let fluid: Vec<Vec3> = pseudo_random_points(300, 8, Vec3::new(0.3, 0.5, 0.2))
+            .into_iter()
+            .map(|p| p + Vec3::new(0.2, 0.1, 0.4))
+            .collect();
+        let (mut grid, order) = NeighbourGrid::new(lattice, &walls);
+        let walls: Vec<Vec3> = order.iter().map(|&i| walls[i as usize]).collect();
+        let fluid_order = grid.update_fluid(&fluid);
+        let fluid: Vec<Vec3> = fluid_order.iter().map(|&i| fluid[i as usize]).collect();
+        let next_to = |a: [u64; 3], b: [u64; 3]| (0..3).all(|k| a[k].abs_diff(b[k]) <= 1);
+        let expected: Vec<u32> = (0..walls.len())
+            .filter(|&i| {
+                let c = lattice.coords(&walls[i]);
+                fluid.iter().any(|f| next_to(lattice.coords(f), c))
+            })
+            .map(|i| i as u32)
+            .collect();
+        assert!(!expected.is_empty() && expected.len() < walls.len() / 2);
+        assert_eq!(grid.active_boundary, expected);
+        for (i, w) in walls.iter().enumerate() {
+            if fluid
+                .iter()
+                .any(|f| (f - w).norm_squared() < support * support)
+            {
+                assert!(grid.active_boundary.binary_search(&(i as u32)).is_ok());
+            }
+        }
+        // Each active particle's entry lists its own cell's fluid block.
+        for (n, &i) in grid.active_boundary.iter().enumerate() {
+            let k = grid.active_boundary_cell[n] as usize;
+            let u = grid.active_boundary_cells[k] as usize;
+            assert!(grid.boundary_cells.particles(u).contains(&(i as usize)));
         }
     }
 }
