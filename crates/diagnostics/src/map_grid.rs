@@ -12,9 +12,9 @@ pub struct MapGrid {
     dem: Dem,
     /// Horizontal radius over which a particle's water is spread \[m\].
     pub radius: f64,
-    /// Cell offsets (dc, dr) that can lie within `radius` of a point in the
-    /// cell (0, 0).
-    offsets: Vec<(i64, i64)>,
+    /// How many cells away, in columns and rows, a cell can lie within
+    /// `radius` of a point in the cell (0, 0).
+    reach: (i64, i64),
 }
 
 impl MapGrid {
@@ -26,20 +26,14 @@ impl MapGrid {
         let (cx, cy) = dem.cell_size();
         let radius = (1.5 * spacing).max(0.75 * (cx * cx + cy * cy).sqrt());
         // A point anywhere in cell (0, 0) reaches cells up to this many away.
-        let (nx, ny) = (
+        let reach = (
             (radius / cx).ceil() as i64 + 1,
             (radius / cy).ceil() as i64 + 1,
         );
-        let mut offsets = Vec::new();
-        for dr in -ny..=ny {
-            for dc in -nx..=nx {
-                offsets.push((dc, dr));
-            }
-        }
         Self {
             dem: dem.clone(),
             radius,
-            offsets,
+            reach,
         }
     }
 
@@ -86,21 +80,33 @@ impl MapGrid {
         }
         let (cx, cy) = self.dem.cell_size();
         let r2 = self.radius * self.radius;
-        for &(dc, dr) in &self.offsets {
-            let (c, r) = (c0 + dc, r0 + dr);
-            if c < 0 || r < 0 || c >= cols || r >= rows {
-                continue;
-            }
+        let (nx, ny) = self.reach;
+        // Row by row, then along a row only the columns around the circle's
+        // chord (with a cell to spare each side); the exact test below
+        // decides, in the same order as a sweep of the whole square, so the
+        // cells and their order are those of the sweep. (The square's
+        // corners and sides are most of it: a sweep tested some 14 cells per
+        // covered cell on the valley.)
+        for r in (r0 - ny).max(0)..=(r0 + ny).min(rows - 1) {
             // Distance from the point to that cell's centre, in metres.
-            let dx = (c as f64 + 0.5 - pc) * cx;
             let dy = (r as f64 + 0.5 - pr) * cy;
-            let d2 = dx * dx + dy * dy;
-            if d2 >= r2 {
-                continue;
+            let dy2 = dy * dy;
+            if dy2 >= r2 {
+                continue; // every cell of the row is at least this far
             }
-            let k = (r * cols + c) as usize;
-            if !self.bed(k).is_nan() {
-                f(k, d2);
+            let half_chord = (r2 - dy2).sqrt() / cx;
+            let first = ((pc - 0.5 - half_chord).floor() as i64 - 1).max(c0 - nx);
+            let last = ((pc - 0.5 + half_chord).ceil() as i64 + 1).min(c0 + nx);
+            for c in first.max(0)..=last.min(cols - 1) {
+                let dx = (c as f64 + 0.5 - pc) * cx;
+                let d2 = dx * dx + dy * dy;
+                if d2 >= r2 {
+                    continue;
+                }
+                let k = (r * cols + c) as usize;
+                if !self.bed(k).is_nan() {
+                    f(k, d2);
+                }
             }
         }
     }
@@ -153,5 +159,57 @@ mod tests {
         let mut none = 0;
         grid.for_each_covered(x + 1000.0, y, |_, _| none += 1);
         assert_eq!(none, 0);
+    }
+
+    /// The cells covered, and their order, are those of a sweep of every
+    /// cell of the raster, for points on it, between cells and just off its
+    /// edges, over NoData holes, at radii of one to several cells.
+    #[test]
+    fn the_covered_cells_are_those_of_a_sweep_of_the_whole_raster() {
+        let plane = synthetic::plane(23, 17, 2.0, 0.0, 0.0, 0.0);
+        let (cols, rows) = (plane.cols(), plane.rows());
+        let values = (0..cols * rows)
+            .map(|k| if k % 7 == 3 { f64::NAN } else { 1.0 })
+            .collect();
+        let dem = Dem::new(cols, rows, values, plane.transform(), plane.crs().clone()).unwrap();
+        let (x0, y0) = dem.centre(0, 0);
+        let (x1, y1) = dem.centre(cols - 1, rows - 1);
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut covered = 0;
+        for spacing in [1.0, 2.0, 3.3, 7.0] {
+            let grid = MapGrid::new(&dem, spacing);
+            let r2 = grid.radius * grid.radius;
+            for _ in 0..400 {
+                // Up to three cells beyond each edge.
+                let x = x0 - 6.0 + rnd() * (x1 - x0 + 12.0);
+                let y = y0 + 6.0 + rnd() * (y1 - y0 - 12.0);
+                let mut got = Vec::new();
+                grid.for_each_covered(x, y, |k, d2| got.push((k, d2.to_bits())));
+                let (pc, pr) = dem.pixel_coords(x, y);
+                let (c0, r0) = (pc.floor() as i64, pr.floor() as i64);
+                let off = c0 < -1 || r0 < -1 || c0 > cols as i64 || r0 > rows as i64;
+                let mut swept = Vec::new();
+                for r in 0..rows {
+                    for c in 0..cols {
+                        let dx = (c as f64 + 0.5 - pc) * 2.0;
+                        let dy = (r as f64 + 0.5 - pr) * 2.0;
+                        let d2 = dx * dx + dy * dy;
+                        let k = r * cols + c;
+                        if !off && d2 < r2 && !dem.values()[k].is_nan() {
+                            swept.push((k, d2.to_bits()));
+                        }
+                    }
+                }
+                assert_eq!(got, swept, "spacing {spacing}, point ({x}, {y})");
+                covered += got.len();
+            }
+        }
+        assert!(covered > 10_000, "{covered}");
     }
 }
