@@ -63,6 +63,18 @@ impl DensityDiffusion {
         -splat3::<R>(&self.hydrostatic).dot(rab) * self.power_of_mean(mean)
     }
 
+    /// mean^(2 - gamma). For gamma = 7 (water, every shipped case) the
+    /// exponent is a constant, so that the multiplications are unrolled
+    /// instead of a loop with a branch per bit in every pair; the same
+    /// multiplications in the same order, so the same bits.
+    #[inline(always)]
+    fn power_of_mean<R: Real>(&self, mean: R) -> R {
+        match self.exponent {
+            -5 => powi_inline(mean, -5),
+            n => powi_inline(mean, n),
+        }
+    }
+
     /// The contribution of fluid neighbour b to d rho_a / dt (one pair, or a
     /// batch of pairs lane by lane). `grad_factor` is F with
     /// grad_a W_ab = r_ab F.
@@ -89,20 +101,6 @@ impl DensityDiffusion {
 /// with the exponent a run-time value, `powi` is a function call in the
 /// innermost pair loop. The exponent is the same for every lane, so the
 /// loop's branches are too.
-impl DensityDiffusion {
-    /// mean^(2 - gamma). For gamma = 7 (water, every shipped case) the
-    /// exponent is a constant, so that the multiplications are unrolled
-    /// instead of a loop with a branch per bit in every pair; the same
-    /// multiplications in the same order, so the same bits.
-    #[inline(always)]
-    fn power_of_mean<R: Real>(&self, mean: R) -> R {
-        match self.exponent {
-            -5 => powi_inline(mean, -5),
-            n => powi_inline(mean, n),
-        }
-    }
-}
-
 #[inline(always)]
 fn powi_inline<R: Real>(mut x: R, n: i32) -> R {
     let mut bits = n.unsigned_abs();
