@@ -6,8 +6,8 @@
 
 use crate::interaction::PairSets;
 use crate::kernel::SmoothingKernel;
-use crate::neighbour_batch::{Fields, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3};
-use crate::simd::{F64x4, LANES, Real, splat3};
+use crate::neighbour_batch::{Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3};
+use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -46,18 +46,13 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
             let pos = &w.pos[i];
             let mut sum = F64x4::default();
             let pi = splat3(pos);
-            let (Some(f), Some(candidates)) = (Fields::new(f), fluid.arrays()) else {
-                return 0.0;
-            };
             for_each_batch(pos, fluid, s2, batch, |batch, len| {
-                for k in (0..len).step_by(LANES) {
-                    let g = batch.group(k, len, &candidates, &pi);
-                    let j = f.clamp(g.j);
+                batch.for_each_group(len, fluid, f, &pi, |f, g| {
                     let grad = kernel.grad_factor(g.r2.sqrt());
-                    let mass = lanes_of(f.mass, j) * g.present;
+                    let mass = lanes_of(f.mass, g.j) * g.present;
                     // v_ij = 0 - v_j
-                    sum -= pair_rate(mass, &lanes_of3(f.vel, j), &g.rab, grad);
-                }
+                    sum -= pair_rate(mass, &lanes_of3(f.vel, g.j), &g.rab, grad);
+                });
             });
             sum.sum()
         })

@@ -23,10 +23,10 @@ use crate::interaction::{PairSets, SetView};
 use crate::kernel::SmoothingKernel;
 use crate::momentum::{ForcePower, MomentumSums, MomentumTerms, Neighbour, Particle};
 use crate::neighbour_batch::{
-    Candidates, Fields, NeighbourBatch, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3,
+    Candidates, NeighbourBatch, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3,
 };
 use crate::particles::Vec3;
-use crate::simd::{F64x4, LANES, Real, splat3};
+use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -174,12 +174,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
-        let (Some(f), Some(candidates)) = (Fields::new(f), candidates.arrays()) else {
-            return;
-        };
-        for k in (0..len).step_by(LANES) {
-            let g = batch.group(k, len, &candidates, &pa);
-            let (rab, r2, j) = (g.rab, g.r2, f.clamp(g.j));
+        batch.for_each_group(len, candidates, f, &pa, |f, g| {
+            let (rab, r2, j) = (g.rab, g.r2, g.j);
             let vab = va - lanes_of3(f.vel, j);
             let grad = self.kernel.grad_factor(r2.sqrt());
             let other = Neighbour {
@@ -195,7 +191,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
                 .terms
                 .pair_factors(a, other, r2, grad, vab.dot(&rab), mu);
             sums.add(drho, &rab, factors);
-        }
+        });
     }
 
     /// The batch's boundary neighbours' shares of a's continuity and
@@ -212,12 +208,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
-        let (Some(w), Some(candidates)) = (Fields::new(w), candidates.arrays()) else {
-            return;
-        };
-        for k in (0..len).step_by(LANES) {
-            let g = batch.group(k, len, &candidates, &pa);
-            let (rab, r2, j) = (g.rab, g.r2, w.clamp(g.j));
+        batch.for_each_group(len, candidates, w, &pa, |w, g| {
+            let (rab, r2, j) = (g.rab, g.r2, g.j);
             let grad = self.kernel.grad_factor(r2.sqrt());
             let wall = Neighbour {
                 mass: lanes_of(w.mass, j) * g.present,
@@ -227,7 +219,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
             let factors = self.terms.pair_factors(a, wall, r2, grad, va.dot(&rab), mu);
             sums.add(drho, &rab, factors);
-        }
+        });
     }
 }
 

@@ -73,7 +73,7 @@ impl NeighbourBatch {
     /// neighbours' masses by `present`, which makes every pair term of a
     /// lane past the end zero.
     #[inline(always)]
-    pub fn group(
+    fn group(
         &self,
         k: usize,
         len: usize,
@@ -101,9 +101,35 @@ impl NeighbourBatch {
     }
 }
 
+impl NeighbourBatch {
+    /// Calls `evaluate(fields, group)` for each lane group of the `len`
+    /// entries found among `candidates` (neighbours of particle a at `pa`,
+    /// in every lane), in order, with the neighbours' indices `group.j`
+    /// clamped to `set` ([`Fields::clamp`]) so that loading their fields
+    /// needs no bounds checks. Nothing is called when either is empty.
+    #[inline(always)]
+    pub fn for_each_group<'a>(
+        &self,
+        len: usize,
+        candidates: &Candidates,
+        set: &SetView<'a>,
+        pa: &Vector3<F64x4>,
+        mut evaluate: impl FnMut(&Fields<'a>, LaneGroup),
+    ) {
+        let (Some(fields), Some(candidates)) = (Fields::new(set), candidates.arrays()) else {
+            return;
+        };
+        for k in (0..len).step_by(LANES) {
+            let mut group = self.group(k, len, &candidates, pa);
+            group.j = fields.clamp(group.j);
+            evaluate(&fields, group);
+        }
+    }
+}
+
 /// A cell's candidates cut to their number: an entry clamped to the last
 /// (a no-op for an entry found) needs no bounds check per array and lane.
-pub struct CandidateArrays<'a> {
+struct CandidateArrays<'a> {
     x: &'a [f64],
     y: &'a [f64],
     z: &'a [f64],
@@ -114,7 +140,7 @@ pub struct CandidateArrays<'a> {
 impl Candidates {
     /// The arrays of the candidates, if there are any.
     #[inline(always)]
-    pub fn arrays(&self) -> Option<CandidateArrays<'_>> {
+    fn arrays(&self) -> Option<CandidateArrays<'_>> {
         let n = self.len;
         Some(CandidateArrays {
             x: &self.x[..n],
@@ -140,7 +166,7 @@ pub struct Fields<'a> {
 impl<'a> Fields<'a> {
     /// The fields of `set`, if it has any particle.
     #[inline(always)]
-    pub fn new(set: &SetView<'a>) -> Option<Self> {
+    fn new(set: &SetView<'a>) -> Option<Self> {
         let n = set.mass.len();
         let vel = if set.vel.is_empty() {
             set.vel
@@ -158,7 +184,7 @@ impl<'a> Fields<'a> {
 
     /// The indices `j`, each at most the last particle's.
     #[inline(always)]
-    pub fn clamp(&self, j: [usize; LANES]) -> [usize; LANES] {
+    fn clamp(&self, j: [usize; LANES]) -> [usize; LANES] {
         j.map(|j| j.min(self.last))
     }
 }
