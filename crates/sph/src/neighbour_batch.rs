@@ -17,7 +17,7 @@
 //! pair that only independent pairs side by side can hide. So the test
 //! writes every candidate's number at the end of the batch and moves the end
 //! on only when the candidate is inside the support; the evaluation then
-//! takes the neighbours [`LANES`] at a time ([`NeighbourBatch::group`]):
+//! takes the neighbours [`LANES`] at a time ([`NeighbourBatch::for_each_group`]):
 //! each field of the four is loaded straight into one vector
 //! ([`crate::simd::F64x4`], [`lanes_of`]), and the terms run with no branch
 //! and one running sum per lane.
@@ -105,7 +105,7 @@ impl NeighbourBatch {
     /// Calls `evaluate(fields, group)` for each lane group of the `len`
     /// entries found among `candidates` (neighbours of particle a at `pa`,
     /// in every lane), in order, with the neighbours' indices `group.j`
-    /// clamped to `set` ([`Fields::clamp`]) so that loading their fields
+    /// clamped to `set` (`Fields::clamp`) so that loading their fields
     /// needs no bounds checks. Nothing is called when either is empty.
     #[inline(always)]
     pub fn for_each_group<'a>(
@@ -153,7 +153,7 @@ impl Candidates {
 }
 
 /// A set's fields the pair terms read, cut to one length, so that an index
-/// clamped to it once ([`Fields::clamp`], a no-op for a real index) needs no
+/// clamped to it once (`Fields::clamp`, a no-op for a real index) needs no
 /// bounds check per field. Walls have no velocity (`vel` is empty).
 pub struct Fields<'a> {
     pub vel: &'a [Vec3],
@@ -391,7 +391,7 @@ pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
 /// (`KEPT_LANES`), the end of the batch moving on by their number. No
 /// branch depends on a distance, and only numbers are written: the
 /// evaluation recomputes r_ab of the few that are inside
-/// ([`NeighbourBatch::group`], the same arithmetic, so the same bits). The
+/// ([`NeighbourBatch::for_each_group`], the same arithmetic, so the same bits). The
 /// last group may read past the last candidate, into the padding at
 /// infinity, which is never inside the support.
 #[inline(always)]
