@@ -10,7 +10,7 @@ use dambreak_sph::density_diffusion::DensityDiffusion;
 use dambreak_sph::fluid_rates::{FluidRatesOut, fluid_rates};
 use dambreak_sph::interaction::{PairSets, SetView};
 use dambreak_sph::kernel::CubicSpline;
-use dambreak_sph::momentum::{ForcePower, MomentumTerms};
+use dambreak_sph::momentum::MomentumTerms;
 use dambreak_sph::neighbour_grid::{CellLattice, NeighbourGrid};
 use dambreak_sph::*;
 use std::hint::black_box;
@@ -126,14 +126,14 @@ fn force_loop(c: &mut Criterion) {
         let diffusion = DensityDiffusion::new(0.1, h, &eos, terms.gravity, terms.eta2);
         let mut drho = vec![0.0; pos.len()];
         let mut acc = vec![Vec3::zeros(); pos.len()];
-        let mut power = vec![ForcePower::default(); pos.len()];
+        let mut sums = Vec::new();
         let mut pass = || {
             let out = FluidRatesOut {
                 drho: &mut drho,
                 acc: &mut acc,
-                power: &mut power,
+                sums: &mut sums,
             };
-            fluid_rates(&sets, Some(&diffusion), &terms, out)
+            fluid_rates(&sets, Some(&diffusion), &terms, out).interactions
         };
         group.throughput(Throughput::Elements(pass()));
         group.bench_function(BenchmarkId::from_parameter(pos.len()), |bench| {

@@ -46,7 +46,7 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
             let pos = &w.pos[i];
             let mut sum = F64x4::default();
             let pi = splat3(pos);
-            for_each_batch(pos, fluid, s2, batch, |batch, len| {
+            for_each_batch(pos, fluid, 0, s2, batch, |batch, len| {
                 batch.for_each_group(len, fluid, f, &pi, |f, g| {
                     let grad = kernel.grad_factor(g.r2.sqrt());
                     let mass = lanes_of(f.mass, g.j) * g.present;

@@ -94,6 +94,29 @@ impl DensityDiffusion {
             * mass_b
             / rho_b
     }
+
+    /// Both contributions of a fluid pair, `(pair(a, b), pair(b, a))`, bit
+    /// for bit (the pair's terms are antisymmetric: the dynamic difference
+    /// and the hydrostatic one change sign with a and b exactly, and
+    /// negation rounds exactly), with the division by r^2 + eta^2 and the
+    /// hydrostatic power paid once.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn pair_both<R: Real>(
+        &self,
+        rho_a: R,
+        rho_b: R,
+        mass_a: R,
+        mass_b: R,
+        rab: &Vector3<R>,
+        r2: R,
+        grad_factor: R,
+    ) -> (R, R) {
+        let dynamic_difference = (rho_b - rho_a) - self.hydrostatic_difference(rho_a, rho_b, rab);
+        let common = -R::splat(self.coefficient) * dynamic_difference * r2 * grad_factor
+            / (r2 + R::splat(self.eta2));
+        (common * mass_b / rho_b, -common * mass_a / rho_a)
+    }
 }
 
 /// x^n by the same square-and-multiply sequence as `f64::powi` (the
@@ -136,6 +159,33 @@ mod tests {
                 let n = std::hint::black_box(n);
                 assert_eq!(powi_inline(x, n).to_bits(), x.powi(n).to_bits(), "{x}^{n}");
             }
+        }
+    }
+
+    /// `pair_both` is `pair` seen from each particle, bit for bit.
+    #[test]
+    fn both_sides_of_a_pair_are_each_side_alone() {
+        let eos = Tait::new(1000.0, 30.0, 7);
+        let d = DensityDiffusion::new(0.1, 0.05, &eos, Vec3::new(0.0, 0.0, -9.81), 2.5e-5);
+        let mut x = 0.3f64;
+        let mut next = || {
+            x = (x * 7919.0 + 0.1).fract();
+            x
+        };
+        for _ in 0..1000 {
+            let (rho_a, rho_b) = (995.0 + 10.0 * next(), 995.0 + 10.0 * next());
+            let (m_a, m_b) = (0.1 + next(), 0.1 + next());
+            let rab = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 0.1;
+            let (r2, grad) = (rab.norm_squared(), -1e3 * next());
+            let (ab, ba) = d.pair_both(rho_a, rho_b, m_a, m_b, &rab, r2, grad);
+            assert_eq!(
+                ab.to_bits(),
+                d.pair(rho_a, rho_b, m_b, &rab, r2, grad).to_bits()
+            );
+            assert_eq!(
+                ba.to_bits(),
+                d.pair(rho_b, rho_a, m_a, &-rab, r2, grad).to_bits()
+            );
         }
     }
 

@@ -1,34 +1,53 @@
-//! The fluid's rates in one pass over its neighbours: for every fluid
-//! particle a, d rho_a / dt by continuity (eq. 3, with density diffusion when
-//! the scheme has it) and d v_a / dt by momentum (eq. 4), both at the
-//! predicted state.
+//! The fluid's rates in one pass over its pairs: for every fluid particle
+//! a, d rho_a / dt by continuity (eq. 3, with density diffusion when the
+//! scheme has it) and d v_a / dt by momentum (eq. 4), both at the predicted
+//! state.
 //!
 //! The two equations visit the same pairs with the same kernel gradient, so
 //! one traversal evaluates both: the neighbour search, r_ab, |r_ab| and
-//! grad_a W_ab are paid once per pair instead of twice. The per-pair terms
-//! live in their own modules ([`continuity::pair_rate`],
-//! [`MomentumTerms::pair_factors`], [`DensityDiffusion::pair`]), written once
-//! over [`Real`]; this module walks the pairs: a particle's neighbours are
-//! collected into batches ([`crate::neighbour_batch`]) and the terms
-//! evaluated four pairs at a time ([`F64x4`]), each lane summing its own
-//! pairs, the four lanes added at the end. Every pair's terms are bit for bit
-//! what one pair at a time computes; only the order of the sum differs from
-//! a pair-by-pair loop (rounding, which the flow then amplifies: in the box
-//! dam break positions 9e-15 m apart at 0.5 s, 4e-12 m at 1 s, 9e-9 m at
-//! 2 s; README, Performance).
+//! grad_a W_ab are paid once per pair instead of twice. And each fluid pair
+//! is evaluated once for both of its particles: the terms are symmetric or
+//! antisymmetric in a and b, so a's share and b's cost a few
+//! multiplications more than one of them. A fluid particle finds its fluid
+//! neighbours in the forward half of its cell's block only
+//! ([`OccupiedCells::forward_block`]), after itself in its own cell; its
+//! walls, which take no share here, in the whole block.
+//!
+//! The per-pair terms live in their own modules ([`continuity::pair_rate`],
+//! [`MomentumTerms::pair_factors_both`], [`DensityDiffusion::pair_both`]),
+//! written once over [`Real`]; this module walks the pairs: a particle's
+//! neighbours are collected into batches ([`crate::neighbour_batch`]) and
+//! the terms evaluated four pairs at a time ([`F64x4`]). a's shares are
+//! summed lane by lane and added to a's sums when its pairs are done; b's
+//! are added to b's sums pair by pair.
+//!
+//! Writing into b makes the pass a scatter, so it runs in two sweeps over
+//! the layers of cells (all cells of one x, [`Layer`]): a layer's pairs
+//! reach only itself and the next layer, so the even layers are evaluated
+//! side by side, then the odd ones. Each particle's sums get their terms in
+//! an order fixed by the cells alone, whatever the threads do: the results
+//! do not depend on the thread count.
+//!
+//! Every pair's terms are bit for bit what one pair at a time computes;
+//! only the order of the sums differs from a pair-by-pair loop (rounding,
+//! which the flow then amplifies; README, Performance).
 
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::SmoothingKernel;
-use crate::momentum::{ForcePower, MomentumSums, MomentumTerms, Neighbour, Particle};
+use crate::momentum::{ForcePower, MomentumTerms, Neighbour, Particle};
 use crate::neighbour_batch::{
     Candidates, NeighbourBatch, Scratch, bounding_box, for_each_batch, lanes_of, lanes_of3,
 };
+use crate::neighbour_grid::NeighbourGrid;
+#[cfg(doc)]
+use crate::neighbour_grid::{Layer, OccupiedCells};
 use crate::particles::Vec3;
 use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// Where the pass writes: one entry per fluid particle in each.
 pub struct FluidRatesOut<'a> {
@@ -36,20 +55,31 @@ pub struct FluidRatesOut<'a> {
     pub drho: &'a mut [f64],
     /// d v / dt (eq. 4, with gravity).
     pub acc: &'a mut [Vec3],
-    /// Power of the pressure and viscous forces (the energy budget's rates).
-    pub power: &'a mut [ForcePower],
+    /// The sums as the pass adds them up, (d rho / dt, d v / dt without
+    /// gravity) per particle in one record (kept from call to call).
+    pub sums: &'a mut Vec<F64x4>,
 }
 
-/// Evaluates continuity and momentum for every fluid particle; returns the
-/// number of pairs within the support that the momentum equation evaluated
-/// (the "interactions" of the run report: fluid-fluid pairs without the
-/// particle itself, and fluid-boundary pairs).
+/// What the pass found besides the rates.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FluidRatesReport {
+    /// Pairs within the support that the momentum equation evaluated (the
+    /// "interactions" of the run report: fluid-fluid pairs without the
+    /// particle itself, counted once for each of their particles, and
+    /// fluid-boundary pairs).
+    pub interactions: u64,
+    /// The power of the pressure and viscous forces on all the fluid,
+    /// sum m_a v_a . a_a (the energy budget's rates).
+    pub power: ForcePower,
+}
+
+/// Evaluates continuity and momentum for every fluid particle.
 pub fn fluid_rates<K: SmoothingKernel>(
     sets: &PairSets<'_, K>,
     diffusion: Option<&DensityDiffusion>,
     terms: &MomentumTerms,
     out: FluidRatesOut<'_>,
-) -> u64 {
+) -> FluidRatesReport {
     // Dispatched once per pass, so that the pair loop has no branch on it.
     match diffusion {
         Some(d) => fluid_rates_with(sets, Some(d), terms, out),
@@ -63,71 +93,256 @@ fn fluid_rates_with<K: SmoothingKernel>(
     diffusion: Option<&DensityDiffusion>,
     terms: &MomentumTerms,
     out: FluidRatesOut<'_>,
-) -> u64 {
-    let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
-    let s2 = sets.support2();
-    out.drho
-        .par_iter_mut()
-        .zip(out.acc.par_iter_mut())
-        .zip(out.power.par_iter_mut())
-        .enumerate()
-        .map_init(Scratch::<2>::new, |scratch, (a, ((rate, acc), work))| {
-            let cell = grid.fluid_cell_of[a] as usize;
-            scratch.enter(
-                cell,
-                || bounding_box(&f.pos[grid.fluid_cells.particles(cell)]),
-                [
-                    (&grid.fluid_fluid[cell], f.pos),
-                    (&grid.fluid_boundary[cell], b.pos),
-                ],
-                s2,
-            );
-            let me = ParticleA {
-                kernel: k,
-                terms,
-                pos: &f.pos[a],
-                vel: &f.vel[a],
-                state: Particle {
-                    rho: f.rho[a],
-                    p_over_rho2: f.p_over_rho2[a],
-                },
-            };
-            let mut sums = RateLanes::default();
-            let Scratch {
-                batch,
-                candidates: [fluid, walls],
-                ..
-            } = scratch;
-            // The particle finds itself: r_ab = 0, v_ab = 0, no share in
-            // either equation, and not an interaction.
-            let mut pairs = for_each_batch(me.pos, fluid, s2, batch, |batch, n| {
-                me.fluid_pairs(batch, n, fluid, f, diffusion, &mut sums)
-            });
-            pairs -= 1;
-            pairs += for_each_batch(me.pos, walls, s2, batch, |batch, n| {
-                me.wall_pairs(batch, n, walls, b, &mut sums)
-            });
-            *rate = sums.drho.sum();
-            (*acc, *work) = terms.finish(&sums.momentum(), f.mass[a], me.vel);
-            pairs
+) -> FluidRatesReport {
+    let FluidRatesOut { drho, acc, sums } = out;
+    sums.clear();
+    sums.resize(drho.len(), F64x4::default());
+    let bands = plan_bands(sets.grid);
+    let mut found = Vec::new();
+    for phase in 0..4 {
+        // Collected, then added in band order: the same sum whatever the
+        // threads did.
+        let of_phase: Vec<FluidRatesReport> = windows(&bands, phase, sums)
+            .into_par_iter()
+            .map_init(Scratch::<2>::new, |scratch, (cells, mut window)| {
+                let mut found = FluidRatesReport::default();
+                for cell in cells {
+                    cell_pairs(
+                        sets,
+                        diffusion,
+                        terms,
+                        cell,
+                        scratch,
+                        &mut window,
+                        &mut found,
+                    );
+                }
+                found
+            })
+            .collect();
+        tracing::trace!(phase, bands = of_phase.len(), "fluid pairs");
+        found.extend(of_phase);
+    }
+    drho.par_iter_mut()
+        .zip(acc.par_iter_mut())
+        .zip(sums.par_iter())
+        .for_each(|((drho, acc), sum)| {
+            *drho = sum.0[0];
+            *acc = terms.gravity + Vec3::new(sum.0[1], sum.0[2], sum.0[3]);
+        });
+    found
+        .iter()
+        .fold(FluidRatesReport::default(), |total, job| FluidRatesReport {
+            interactions: total.interactions + job.interactions,
+            power: ForcePower {
+                pressure: total.power.pressure + job.power.pressure,
+                viscous: total.power.viscous + job.power.viscous,
+            },
         })
-        .sum()
 }
 
-/// The fluid particle a whose rates are summed, and the run's constants.
+/// Rows of cells per band, at least two (see [`plan_bands`]), so that a
+/// band and the next band of the same parity in its layer never write into
+/// the same particles. Chosen from the lattice alone (about 128 bands in
+/// all), never from the thread count, so that the order of every sum is
+/// fixed by the cells.
+fn rows_per_band(grid: &NeighbourGrid) -> u64 {
+    let rows = grid.lattice.dims()[1];
+    (grid.fluid_layers.len() as u64 * rows / 128).clamp(2, rows.max(2))
+}
+
+/// A band of cells: those of one layer (one x) in `rows_per_band` rows of
+/// y, and the particles whose sums its pairs write into.
+struct Band {
+    /// 0-3: which of the four sweeps it is evaluated in.
+    phase: usize,
+    cells: Range<usize>,
+    /// Its own rows and the next one in its layer; the rows from one
+    /// before to one after it in the next layer (x + 1), if there is one.
+    writes: [Range<usize>; 2],
+}
+
+/// The fluid's cells cut into bands. A band's pairs reach the forward half
+/// of its cells' blocks ([`OccupiedCells::forward_block`]): its own rows
+/// and the next one in its layer, and the rows from one before to one
+/// after it in the next layer. So bands of the same x parity and band
+/// parity write into disjoint particles, and each of the four phases (x
+/// even or odd, band even or odd) evaluates its bands side by side.
+fn plan_bands(grid: &NeighbourGrid) -> Vec<Band> {
+    let (cells, lattice) = (&grid.fluid_cells, &grid.lattice);
+    let rows = rows_per_band(grid);
+    let ny = lattice.dims()[1];
+    let particles = |layer, rows| cells.particles_of(&cells.cells_in_rows(lattice, layer, rows));
+    let mut bands = Vec::new();
+    for (n, layer) in grid.fluid_layers.iter().enumerate() {
+        let next = grid.fluid_layers.get(n + 1).filter(|l| l.x == layer.x + 1);
+        for (b, y0) in (0..ny).step_by(rows as usize).enumerate() {
+            let own = cells.cells_in_rows(lattice, layer, y0..y0 + rows);
+            if own.is_empty() {
+                continue;
+            }
+            let here = particles(layer, y0..y0 + rows + 1);
+            let there = next.map_or(0..0, |next| {
+                particles(next, y0.saturating_sub(1)..y0 + rows + 1)
+            });
+            bands.push(Band {
+                phase: 2 * (layer.x % 2) as usize + b % 2,
+                cells: own,
+                writes: [here, there],
+            });
+        }
+    }
+    bands
+}
+
+/// The bands of `phase` with the sums each writes into, cut off `sums`
+/// (disjoint within a phase, [`plan_bands`]).
+fn windows<'a>(
+    bands: &[Band],
+    phase: usize,
+    sums: &'a mut [F64x4],
+) -> Vec<(Range<usize>, Window<'a>)> {
+    let mut ranges: Vec<(Range<usize>, usize, usize)> = Vec::new();
+    for (k, band) in bands.iter().enumerate().filter(|(_, b)| b.phase == phase) {
+        for (w, r) in band
+            .writes
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| !r.is_empty())
+        {
+            ranges.push((r.clone(), k, w));
+        }
+    }
+    ranges.sort_unstable_by_key(|(r, _, _)| r.start);
+    let mut parts: Vec<[Part<'a>; 2]> = bands.iter().map(|_| Default::default()).collect();
+    let (mut rest, mut offset) = (sums, 0);
+    for (r, k, w) in ranges {
+        let (_, tail) = rest.split_at_mut(r.start - offset);
+        let (part, tail) = tail.split_at_mut(r.len());
+        parts[k][w] = Part {
+            offset: r.start,
+            sums: part,
+        };
+        (rest, offset) = (tail, r.end);
+    }
+    (bands.iter().zip(parts))
+        .filter(|(band, _)| band.phase == phase)
+        .map(|(band, [here, there])| (band.cells.clone(), Window { here, there }))
+        .collect()
+}
+
+/// Some particles' sums (`offset..offset + sums.len()` of the fluid): d rho /
+/// dt and the pair terms of eq. (4) (without gravity) in one record each,
+/// so that adding a pair's share is one vector addition.
+#[derive(Default)]
+struct Part<'a> {
+    offset: usize,
+    sums: &'a mut [F64x4],
+}
+
+/// The sums a band writes into: its own layer's part, then the next
+/// layer's.
+struct Window<'a> {
+    here: Part<'a>,
+    there: Part<'a>,
+}
+
+impl Window<'_> {
+    /// Adds (d rho / dt, d v / dt) to particle `i`'s sums.
+    #[inline(always)]
+    fn add(&mut self, i: usize, share: F64x4) {
+        let in_here = i - self.here.offset < self.here.sums.len();
+        let part = if in_here {
+            &mut self.here
+        } else {
+            &mut self.there
+        };
+        part.sums[i - part.offset] += share;
+    }
+}
+
+/// The pairs of the fluid particles of occupied cell `cell`: with the
+/// fluid after each in the forward half of the cell's block (both sides'
+/// shares), and with the walls of the whole block (the fluid's share),
+/// into `window`; their interactions (a fluid pair counts for both
+/// particles) and power into `found`.
+#[inline(always)]
+fn cell_pairs<K: SmoothingKernel>(
+    sets: &PairSets<'_, K>,
+    diffusion: Option<&DensityDiffusion>,
+    terms: &MomentumTerms,
+    cell: usize,
+    scratch: &mut Scratch<2>,
+    window: &mut Window<'_>,
+    found: &mut FluidRatesReport,
+) {
+    let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
+    let s2 = sets.support2();
+    let own = grid.fluid_cells.particles(cell);
+    scratch.enter(
+        cell,
+        || bounding_box(&f.pos[own.clone()]),
+        [
+            (&grid.fluid_forward[cell], f.pos),
+            (&grid.fluid_boundary[cell], b.pos),
+        ],
+        s2,
+    );
+    let Scratch {
+        batch,
+        candidates: [fluid, walls],
+        ..
+    } = scratch;
+    // The cell's own particles are the first candidates, in order, so
+    // particle number `n` in the cell is candidate `n`.
+    for (n, a) in own.enumerate() {
+        let me = ParticleA {
+            kernel: k,
+            terms,
+            pos: &f.pos[a],
+            vel: &f.vel[a],
+            mass: f.mass[a],
+            state: Particle {
+                rho: f.rho[a],
+                p_over_rho2: f.p_over_rho2[a],
+            },
+        };
+        let mut lanes = RateLanes::default();
+        found.interactions += 2 * for_each_batch(me.pos, fluid, n + 1, s2, batch, |batch, len| {
+            me.fluid_pairs(batch, len, fluid, f, diffusion, &mut lanes, window)
+        });
+        found.interactions += for_each_batch(me.pos, walls, 0, s2, batch, |batch, len| {
+            me.wall_pairs(batch, len, walls, b, &mut lanes)
+        });
+        let sum = |v: &Vector3<F64x4>| Vec3::new(v.x.sum(), v.y.sum(), v.z.sum());
+        let (pressure, viscous) = (sum(&lanes.pressure), sum(&lanes.viscous));
+        let acc = pressure + viscous;
+        window.add(a, F64x4([lanes.drho.sum(), acc.x, acc.y, acc.z]));
+        let power = &mut found.power;
+        power.pressure += me.mass * me.vel.dot(&pressure) + lanes.power_of_b.pressure.sum();
+        power.viscous += me.mass * me.vel.dot(&viscous) + lanes.power_of_b.viscous.sum();
+    }
+}
+
+/// The fluid particle a whose pairs are evaluated, and the run's constants.
 struct ParticleA<'a, K> {
     kernel: &'a K,
     terms: &'a MomentumTerms,
     pos: &'a Vec3,
     vel: &'a Vec3,
+    mass: f64,
     state: Particle,
 }
 
-/// One particle's rates summed lane by lane (see [`crate::neighbour_batch`]).
+/// One particle's shares summed lane by lane (see [`crate::neighbour_batch`]),
+/// and the power of the forces its pairs put on its fluid neighbours b
+/// (only the fluid's total power is wanted, so it is summed where it is
+/// computed, not added into b).
 struct RateLanes {
     drho: F64x4,
     pressure: Vector3<F64x4>,
     viscous: Vector3<F64x4>,
+    power_of_b: ForcePower<F64x4>,
 }
 
 impl Default for RateLanes {
@@ -136,6 +351,7 @@ impl Default for RateLanes {
             drho: F64x4::default(),
             pressure: Vector3::zeros(),
             viscous: Vector3::zeros(),
+            power_of_b: ForcePower::default(),
         }
     }
 }
@@ -149,20 +365,14 @@ impl RateLanes {
         self.pressure -= rab * pressure;
         self.viscous += rab * viscous;
     }
-
-    fn momentum(&self) -> MomentumSums {
-        let sum = |v: &Vector3<F64x4>| Vec3::new(v.x.sum(), v.y.sum(), v.z.sum());
-        MomentumSums {
-            pressure: sum(&self.pressure),
-            viscous: sum(&self.viscous),
-        }
-    }
 }
 
 impl<K: SmoothingKernel> ParticleA<'_, K> {
-    /// The batch's fluid neighbours' shares of a's continuity (with
-    /// diffusion) and momentum, the batch's entries `0..len`.
+    /// The batch's fluid neighbours b (entries `0..len`) and a: a's shares
+    /// of continuity (with diffusion) and momentum into `lanes`, each b's
+    /// into `window`.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn fluid_pairs(
         &self,
         batch: &NeighbourBatch,
@@ -170,27 +380,47 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         candidates: &Candidates,
         f: &SetView<'_>,
         diffusion: Option<&DensityDiffusion>,
-        sums: &mut RateLanes,
+        lanes: &mut RateLanes,
+        window: &mut Window<'_>,
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
+        let mass_a = F64x4::splat(self.mass);
         batch.for_each_group(len, candidates, f, &pa, |f, g| {
             let (rab, r2, j) = (g.rab, g.r2, g.j);
-            let vab = va - lanes_of3(f.vel, j);
+            let vb = lanes_of3(f.vel, j);
+            let vab = va - vb;
             let grad = self.kernel.grad_factor(r2.sqrt());
             let other = Neighbour {
                 mass: lanes_of(f.mass, j) * g.present,
                 rho: lanes_of(f.rho, j),
                 p_over_rho2: lanes_of(f.p_over_rho2, j),
             };
-            let mut drho = continuity::pair_rate(other.mass, &vab, &rab, grad);
+            // Lanes past the end: zero for a (the mask on b's mass), not
+            // written for b (below).
+            let mut drho_a = continuity::pair_rate(other.mass, &vab, &rab, grad);
+            let mut drho_b = continuity::pair_rate(mass_a, &vab, &rab, grad);
             if let Some(d) = diffusion {
-                drho += d.pair(a.rho, other.rho, other.mass, &rab, r2, grad);
+                let (ab, ba) = d.pair_both(a.rho, other.rho, mass_a, other.mass, &rab, r2, grad);
+                drho_a += ab;
+                drho_b += ba;
             }
-            let factors = self
-                .terms
-                .pair_factors(a, other, r2, grad, vab.dot(&rab), mu);
-            sums.add(drho, &rab, factors);
+            let (for_a, (pressure_b, viscous_b)) =
+                (self.terms).pair_factors_both(a, mass_a, other, r2, grad, vab.dot(&rab), mu);
+            lanes.add(drho_a, &rab, for_a);
+            // b's accelerations: -pressure_b r_ba and viscous_b r_ba.
+            let (pressure, viscous) = (rab * pressure_b, -(rab * viscous_b));
+            let power = &mut lanes.power_of_b;
+            power.pressure += other.mass * vb.dot(&pressure);
+            power.viscous += other.mass * vb.dot(&viscous);
+            // Lanes to records: (d rho_b / dt, d v_b / dt) of each b.
+            let acc_b = pressure + viscous;
+            let shares: [F64x4; 4] = std::array::from_fn(|l| {
+                F64x4([drho_b.0[l], acc_b.x.0[l], acc_b.y.0[l], acc_b.z.0[l]])
+            });
+            for l in 0..g.valid {
+                window.add(j[l], shares[l]);
+            }
         });
     }
 
@@ -204,7 +434,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         len: usize,
         candidates: &Candidates,
         w: &SetView<'_>,
-        sums: &mut RateLanes,
+        lanes: &mut RateLanes,
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
@@ -218,7 +448,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             };
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
             let factors = self.terms.pair_factors(a, wall, r2, grad, va.dot(&rab), mu);
-            sums.add(drho, &rab, factors);
+            lanes.add(drho, &rab, factors);
         });
     }
 }
@@ -230,7 +460,7 @@ mod tests {
     use crate::kernel::{CubicSpline, WendlandC2};
     use crate::momentum::CLEARY_XI_3D;
     use crate::neighbour_grid::tests::pseudo_random_points;
-    use crate::neighbour_grid::{CellLattice, NeighbourGrid, for_each_neighbour};
+    use crate::neighbour_grid::{CellLattice, NeighbourGrid, cell_of_particle, for_each_neighbour};
 
     /// The batched, four-lane pass gives the rates of a plain pair-by-pair
     /// sum (to the rounding of a different order of summation), and counts
@@ -297,6 +527,56 @@ mod tests {
         }
     }
 
+    /// Every fluid cell is in one band; a band writes into every particle
+    /// of its cells' forward blocks (so none outside its window); and the
+    /// bands of one phase write into disjoint particles (so they can run
+    /// side by side). Fluid in two lumps with empty layers between, and
+    /// lattices with one row and with many.
+    #[test]
+    fn the_bands_of_a_phase_write_into_disjoint_particles() {
+        for (extent, dims) in [
+            (Vec3::new(0.5, 0.4, 0.3), Vec3::new(1.0, 0.5, 0.4)),
+            (Vec3::new(0.6, 0.04, 0.1), Vec3::new(1.0, 0.05, 0.2)),
+        ] {
+            let mut pos = pseudo_random_points(4000, 3, extent);
+            pos.extend(
+                pseudo_random_points(500, 4, extent * 0.3)
+                    .into_iter()
+                    .map(|p| p + Vec3::new(0.8, 0.0, 0.0)),
+            );
+            let lattice = CellLattice::new(Vec3::zeros(), dims, 0.05);
+            let (mut grid, _) = NeighbourGrid::new(lattice, &[]);
+            grid.update_fluid(&pos);
+            let bands = plan_bands(&grid);
+            let cells = &grid.fluid_cells;
+            let mut seen = vec![0; cells.cell_count()];
+            for band in &bands {
+                for u in band.cells.clone() {
+                    seen[u] += 1;
+                    for range in grid.fluid_forward[u].iter() {
+                        for i in range {
+                            assert!(band.writes.iter().any(|w| w.contains(&i)), "{i} from {u}");
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&n| n == 1));
+            for phase in 0..4 {
+                let mut owner = vec![usize::MAX; pos.len()];
+                for (k, band) in bands.iter().enumerate().filter(|(_, b)| b.phase == phase) {
+                    for i in band.writes.iter().flat_map(|w| w.clone()) {
+                        assert!(
+                            owner[i] == usize::MAX || owner[i] == k,
+                            "phase {phase}: {i}"
+                        );
+                        owner[i] = k;
+                    }
+                }
+            }
+            assert!(bands.len() > 8, "{} bands", bands.len());
+        }
+    }
+
     fn compare<K: SmoothingKernel>(
         sets: &PairSets<'_, K>,
         diffusion: Option<&DensityDiffusion>,
@@ -304,17 +584,22 @@ mod tests {
     ) {
         let n = sets.fluid.pos.len();
         let (mut drho, mut acc) = (vec![0.0; n], vec![Vec3::zeros(); n]);
-        let mut power = vec![ForcePower::default(); n];
         let out = FluidRatesOut {
             drho: &mut drho,
             acc: &mut acc,
-            power: &mut power,
+            sums: &mut Vec::new(),
         };
-        let pairs = fluid_rates(sets, diffusion, terms, out);
+        let found = fluid_rates(sets, diffusion, terms, out);
+        // The power's sum and its scale.
+        let (mut power, mut power_scale) = ([0.0; 2], [0.0; 2]);
         let (f, b, k, s2) = (&sets.fluid, &sets.boundary, &sets.kernel, sets.support2());
         let (mut expected_pairs, mut worst) = (0, [0.0f64; 2]);
+        let grid = sets.grid;
+        let cell_of = cell_of_particle(&grid.fluid_cells);
         for a in 0..n {
-            let cell = sets.grid.fluid_cell_of[a] as usize;
+            let cell = cell_of[a] as usize;
+            let block = (grid.fluid_cells)
+                .block(&grid.lattice, grid.fluid_cells.coords(&grid.lattice, cell));
             let (pa, va) = (&f.pos[a], &f.vel[a]);
             let (mut rate, mut force) = (0.0, Vec3::zeros());
             // The sums' scales: what rounding is relative to.
@@ -345,8 +630,16 @@ mod tests {
                 let (p, v) = terms.pair_factors(me, other, r2, grad, vab.dot(&rab), mu);
                 force += rab * (v - p);
                 force_scale += (rab * (v - p)).norm();
+                let m_v = f.mass[a] * va;
+                for (k, term) in [m_v.dot(&(-rab * p)), m_v.dot(&(rab * v))]
+                    .into_iter()
+                    .enumerate()
+                {
+                    power[k] += term;
+                    power_scale[k] += term.abs();
+                }
             };
-            for_each_neighbour(&sets.grid.fluid_fluid[cell], pa, f.pos, s2, |j, rab, r2| {
+            for_each_neighbour(&block, pa, f.pos, s2, |j, rab, r2| {
                 if j != a {
                     pair(j, f, rab, r2, false);
                     expected_pairs += 1;
@@ -366,9 +659,20 @@ mod tests {
             worst[0] = worst[0].max((drho[a] - rate).abs() / rate_scale);
             worst[1] = worst[1].max((acc[a] - force).norm() / force_scale);
         }
-        assert_eq!(pairs, expected_pairs);
+        assert_eq!(found.interactions, expected_pairs);
         assert!(expected_pairs > 100 * n as u64, "{expected_pairs} pairs");
         // Measured 1.7e-15 and 1.2e-15: rounding of a hundred-odd terms.
         assert!(worst[0] < 1e-14 && worst[1] < 1e-14, "{worst:?}");
+        // The total power: rounding of some million terms.
+        let got = [found.power.pressure, found.power.viscous];
+        for k in 0..2 {
+            let error = (got[k] - power[k]).abs() / power_scale[k];
+            assert!(
+                error < 1e-13,
+                "power {k}: {} against {} ({error:e})",
+                got[k],
+                power[k]
+            );
+        }
     }
 }

@@ -46,15 +46,16 @@ impl MomentumTerms {
     }
 }
 
-/// The power of one particle's pressure and viscous forces, m_a v_a . a_a
-/// \[W\], at the state the accelerations were evaluated at. Their sums over the
-/// particles are the energy budget's rates (see `Simulation::energy_budget`):
-/// the viscous one is the dissipation (never positive), the pressure one turns
-/// kinetic into elastic energy and back.
+/// The power of pressure and viscous forces, sum m_a v_a . a_a \[W\] over
+/// the fluid, at the state the accelerations were evaluated at (or, with
+/// `R` = [`crate::simd::F64x4`], a lane-by-lane part of it): the energy
+/// budget's rates (see `Simulation::energy_budget`). The viscous one is the
+/// dissipation (never positive); the pressure one turns kinetic into
+/// elastic energy and back.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ForcePower {
-    pub pressure: f64,
-    pub viscous: f64,
+pub struct ForcePower<R = f64> {
+    pub pressure: R,
+    pub viscous: R,
 }
 
 /// What eq. (4) needs of the other particle b of a pair (of each lane's
@@ -65,15 +66,6 @@ pub struct Neighbour<R = f64> {
     pub rho: R,
     /// P_b / rho_b^2.
     pub p_over_rho2: R,
-}
-
-/// One fluid particle's sums of eq. (4) over its neighbours. The pressure
-/// and viscous parts are kept apart so that each one's power is one dot
-/// product per particle, not one per pair.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct MomentumSums {
-    pub pressure: Vec3,
-    pub viscous: Vec3,
 }
 
 /// What eq. (4) needs of the particle a whose acceleration is summed.
@@ -118,15 +110,79 @@ impl MomentumTerms {
         (mg * (a.p_over_rho2 + b.p_over_rho2), mg * viscous)
     }
 
-    /// The acceleration (with gravity) of a particle of mass `m_a` moving at
-    /// `v_a` from its sums, and the power of its pressure and viscous forces.
+    /// Both sides of a fluid pair: `(pair_factors(a, b), pair_factors(b,
+    /// a))` bit for bit (with `a_mass` the mass of a), as multiples of r_ab
+    /// for a and of r_ba = -r_ab for b. The viscous quotient and the sum of
+    /// P / rho^2 are symmetric in a and b, and v_ba . r_ba = v_ab . r_ab
+    /// exactly, so they are paid once.
     #[inline(always)]
-    pub fn finish(&self, sums: &MomentumSums, m_a: f64, v_a: &Vec3) -> (Vec3, ForcePower) {
-        let acc = self.gravity + sums.pressure + sums.viscous;
-        let power = ForcePower {
-            pressure: m_a * v_a.dot(&sums.pressure),
-            viscous: m_a * v_a.dot(&sums.viscous),
+    #[allow(clippy::too_many_arguments)]
+    pub fn pair_factors_both<R: Real>(
+        &self,
+        a: Particle<R>,
+        a_mass: R,
+        b: Neighbour<R>,
+        r2: R,
+        grad: R,
+        vab_dot_rab: R,
+        mu: R,
+    ) -> ((R, R), (R, R)) {
+        let viscous = mu * vab_dot_rab / (a.rho * b.rho * (r2 + R::splat(self.eta2)));
+        let pressure = a.p_over_rho2 + b.p_over_rho2;
+        let (mg_b, mg_a) = (b.mass * grad, a_mass * grad);
+        (
+            (mg_b * pressure, mg_b * viscous),
+            (mg_a * pressure, mg_a * viscous),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `pair_factors_both` is `pair_factors` seen from each particle, bit
+    /// for bit, r_ab and v_ab turned round for b.
+    #[test]
+    fn both_sides_of_a_pair_are_each_side_alone() {
+        let terms = MomentumTerms::new(Vec3::new(0.0, 0.0, -9.81), 1e-3, CLEARY_XI_3D, 2.5e-5, 1.0);
+        let mut x = 0.7f64;
+        let mut next = || {
+            x = (x * 7919.0 + 0.1).fract();
+            x
         };
-        (acc, power)
+        for _ in 0..1000 {
+            let (rho_a, rho_b) = (995.0 + 10.0 * next(), 995.0 + 10.0 * next());
+            let a = Particle {
+                rho: rho_a,
+                p_over_rho2: 1e-3 * next(),
+            };
+            let b = Neighbour {
+                mass: 0.1 + next(),
+                rho: rho_b,
+                p_over_rho2: 1e-3 * next(),
+            };
+            let a_mass = 0.1 + next();
+            let rab = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 0.1;
+            let vab = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5);
+            let (r2, grad, mu) = (rab.norm_squared(), -1e3 * next(), terms.viscous_coefficient);
+            let (ab, ba) = terms.pair_factors_both(a, a_mass, b, r2, grad, vab.dot(&rab), mu);
+            let alone_ab = terms.pair_factors(a, b, r2, grad, vab.dot(&rab), mu);
+            let (b_as_a, a_as_b) = (
+                Particle {
+                    rho: b.rho,
+                    p_over_rho2: b.p_over_rho2,
+                },
+                Neighbour {
+                    mass: a_mass,
+                    rho: a.rho,
+                    p_over_rho2: a.p_over_rho2,
+                },
+            );
+            let alone_ba = terms.pair_factors(b_as_a, a_as_b, r2, grad, (-vab).dot(&-rab), mu);
+            let bits = |(p, v): (f64, f64)| (p.to_bits(), v.to_bits());
+            assert_eq!(bits(ab), bits(alone_ab));
+            assert_eq!(bits(ba), bits(alone_ba));
+        }
     }
 }

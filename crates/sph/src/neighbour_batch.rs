@@ -54,6 +54,8 @@ pub struct NeighbourBatch {
 pub struct LaneGroup {
     pub j: [usize; LANES],
     pub present: F64x4,
+    /// The number of neighbours in the group (its first lanes).
+    pub valid: usize,
     pub rab: Vector3<F64x4>,
     pub r2: F64x4,
 }
@@ -92,9 +94,11 @@ impl NeighbourBatch {
             F64x4(entry.map(|e| c.z[e])),
         );
         let rab = pa - pb;
+        let valid = (len - k).min(LANES);
         LaneGroup {
             j: entry.map(|e| c.index[e] as usize),
-            present: PRESENT[(len - k).min(LANES)],
+            present: PRESENT[valid],
+            valid,
             r2: rab.dot(&rab),
             rab,
         }
@@ -379,8 +383,9 @@ pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
         .fold((inf, -inf), |(lo, hi), p| (lo.inf(p), hi.sup(p)))
 }
 
-/// Collects the numbers (in `candidates`) of the candidates closer to
-/// `pos_a` than the support (r2 < `support2`) into `batch.index`, and calls
+/// Collects the numbers (in `candidates`) of the candidates from entry
+/// `from` on that are closer to `pos_a` than the support (r2 < `support2`)
+/// into `batch.index`, and calls
 /// `evaluate(batch, len)` when it is nearly full and once at the end, with
 /// entries `0..len` found. Returns the number of neighbours found. A
 /// particle of the same set finds itself (r2 = 0); its pair terms are zero.
@@ -398,6 +403,7 @@ pub fn bounding_box(pos: &[Vec3]) -> (Vec3, Vec3) {
 pub fn for_each_batch(
     pos_a: &Vec3,
     candidates: &Candidates,
+    from: usize,
     support2: f64,
     batch: &mut NeighbourBatch,
     mut evaluate: impl FnMut(&mut NeighbourBatch, usize),
@@ -411,14 +417,14 @@ pub fn for_each_batch(
     );
     // Whole lane groups: the arrays have room for the last one (see
     // [`Candidates`]), and cut to it, each group needs no bounds check.
-    let groups = candidates.len().div_ceil(LANES) * LANES;
+    let groups = from..from + candidates.len().saturating_sub(from).div_ceil(LANES) * LANES;
     let (x, y, z) = (
-        candidates.x[..groups].chunks_exact(LANES),
-        candidates.y[..groups].chunks_exact(LANES),
-        candidates.z[..groups].chunks_exact(LANES),
+        candidates.x[groups.clone()].chunks_exact(LANES),
+        candidates.y[groups.clone()].chunks_exact(LANES),
+        candidates.z[groups].chunks_exact(LANES),
     );
     for (g, ((x, y), z)) in x.zip(y).zip(z).enumerate() {
-        let start = g * LANES;
+        let start = from + g * LANES;
         if len > CAPACITY - LANES {
             evaluate(batch, len);
             found += len as u64;
@@ -481,7 +487,7 @@ mod tests {
                 expected.push((j as u32, rab, r2));
             });
             let mut got = Vec::new();
-            let found = for_each_batch(&sorted[a], &candidates, s2, &mut batch, |b, len| {
+            let found = for_each_batch(&sorted[a], &candidates, 0, s2, &mut batch, |b, len| {
                 for k in (0..len).step_by(LANES) {
                     let arrays = candidates.arrays().expect("candidates");
                     let g = b.group(k, len, &arrays, &splat3(&sorted[a]));

@@ -6,7 +6,11 @@
 //! sorted by cell key `(ix * ny + iy) * nz + iz`, and the occupied keys are kept
 //! in ascending order. The three cells of one (ix, iy) column are consecutive
 //! keys, so a 3x3x3 block is nine contiguous particle ranges, found by one
-//! binary search per x and short gallops from there. Nothing here depends on
+//! binary search per x and short gallops from there. The fluid's own pairs
+//! are each wanted once, so a fluid cell also gets the forward half of its
+//! block ([`OccupiedCells::forward_block`]), and the cells of one x (a layer,
+//! contiguous in key order, [`Layer`]) are listed for the fluid pass to cut
+//! into bands. Nothing here depends on
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
@@ -31,6 +35,11 @@ impl CellLattice {
             inv_cell: 1.0 / cell,
             dims: [dim(extent.x), dim(extent.y), dim(extent.z)],
         }
+    }
+
+    /// The number of cells along x, y and z.
+    pub fn dims(&self) -> [u64; 3] {
+        self.dims
     }
 
     /// Cell coordinates of a point, clamped into the lattice.
@@ -131,6 +140,82 @@ impl OccupiedCells {
         (particles, cells)
     }
 
+    /// The particle ranges of this set in the *forward half* of the 3x3x3
+    /// block around occupied cell `u`: the cell itself first, then the cell
+    /// above it (z + 1), the column at (x, y + 1) and the three columns at
+    /// x + 1. Of any two cells in each other's block, exactly one has the
+    /// other in its forward half (unless they are one cell), so a pass over
+    /// the forward halves meets every pair of particles once: in the cell
+    /// of the one that comes first in key order. At most five ranges: the
+    /// cell and the one above it are consecutive keys, so one range.
+    pub fn forward_block(&self, lattice: &CellLattice, u: usize) -> CellRanges {
+        let (d, c) = (lattice.dims, self.coords(lattice, u));
+        let mut out = CellRanges::default();
+        let mut push = |u0: usize, u1: usize| {
+            if u1 > u0 {
+                out.ranges[out.len as usize] = (self.starts[u0], self.starts[u1]);
+                out.len += 1;
+            }
+        };
+        let above = c[2] + 1 < d[2] && self.keys.get(u + 1) == Some(&(self.keys[u] + 1));
+        push(u, u + 1 + usize::from(above));
+        let (z0, z1) = (c[2].saturating_sub(1), (c[2] + 1).min(d[2] - 1));
+        // Columns in ascending key order, each found by galloping on from
+        // the last: (x, y + 1), then (x + 1, y - 1..=y + 1).
+        let mut from = u;
+        let mut column = |x: u64, y: u64, push: &mut dyn FnMut(usize, usize)| {
+            let (lo, hi) = (lattice.key([x, y, z0]), lattice.key([x, y, z1]));
+            let u0 = gallop(&self.keys, from, |k| k < lo);
+            from = gallop(&self.keys, u0, |k| k <= hi);
+            push(u0, from);
+        };
+        if c[1] + 1 < d[1] {
+            column(c[0], c[1] + 1, &mut push);
+        }
+        if c[0] + 1 < d[0] {
+            for y in c[1].saturating_sub(1)..=(c[1] + 1).min(d[1] - 1) {
+                column(c[0] + 1, y, &mut push);
+            }
+        }
+        out
+    }
+
+    /// The occupied cells of each x of the lattice that has any, in key
+    /// order: each a contiguous run of cells and of particles.
+    pub fn layers(&self, lattice: &CellLattice) -> Vec<Layer> {
+        let per_x = lattice.dims[1] * lattice.dims[2];
+        let mut layers: Vec<Layer> = Vec::new();
+        for (u, &k) in self.keys.iter().enumerate() {
+            let x = k / per_x;
+            match layers.last_mut() {
+                Some(last) if last.x == x => last.cells.end = u + 1,
+                _ => layers.push(Layer { x, cells: u..u + 1 }),
+            }
+        }
+        layers
+    }
+
+    /// The cells of `layer` whose y is in `rows` (a contiguous run: within
+    /// a layer the cells are in (y, z) order).
+    pub fn cells_in_rows(
+        &self,
+        lattice: &CellLattice,
+        layer: &Layer,
+        rows: std::ops::Range<u64>,
+    ) -> std::ops::Range<usize> {
+        let keys = &self.keys[layer.cells.clone()];
+        let first = |y: u64| {
+            let key = lattice.key([layer.x, y.min(lattice.dims[1]), 0]);
+            layer.cells.start + keys.partition_point(|&k| k < key)
+        };
+        first(rows.start)..first(rows.end)
+    }
+
+    /// The particles of occupied cells `cells`.
+    pub fn particles_of(&self, cells: &std::ops::Range<usize>) -> std::ops::Range<usize> {
+        self.starts[cells.start] as usize..self.starts[cells.end] as usize
+    }
+
     /// Cell coordinates of occupied cell `u`.
     pub fn coords(&self, lattice: &CellLattice, u: usize) -> [u64; 3] {
         lattice.coords_of_key(self.keys[u])
@@ -140,6 +225,16 @@ impl OccupiedCells {
     pub fn particles(&self, u: usize) -> std::ops::Range<usize> {
         self.starts[u] as usize..self.starts[u + 1] as usize
     }
+}
+
+/// The occupied cells of one x of the lattice (a slab of cells one cell
+/// thick, [`OccupiedCells::layers`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layer {
+    /// The cells' x coordinate on the lattice.
+    pub x: u64,
+    /// Their numbers among the occupied cells.
+    pub cells: std::ops::Range<usize>,
 }
 
 /// The first index at or after `from` where `before` turns false (`keys`
@@ -240,10 +335,13 @@ pub fn for_each_neighbour(
 pub struct NeighbourGrid {
     pub lattice: CellLattice,
     pub fluid_cells: OccupiedCells,
-    pub fluid_cell_of: Vec<u32>,
+    /// The fluid cells by x (slabs one cell thick).
+    pub fluid_layers: Vec<Layer>,
     pub boundary_cells: OccupiedCells,
-    /// Per fluid cell: fluid ranges of its block.
-    pub fluid_fluid: Vec<CellRanges>,
+    /// Per fluid cell: fluid ranges of the forward half of its block
+    /// ([`OccupiedCells::forward_block`]; the fluid's pairs are each
+    /// evaluated once).
+    pub fluid_forward: Vec<CellRanges>,
     /// Per fluid cell: boundary ranges of its block.
     pub fluid_boundary: Vec<CellRanges>,
     /// The active boundary particles, ascending.
@@ -266,9 +364,9 @@ impl NeighbourGrid {
         let grid = Self {
             lattice,
             fluid_cells: OccupiedCells::default(),
-            fluid_cell_of: Vec::new(),
+            fluid_layers: Vec::new(),
             boundary_cells,
-            fluid_fluid: Vec::new(),
+            fluid_forward: Vec::new(),
             fluid_boundary: Vec::new(),
             active_boundary: Vec::new(),
             active_boundary_cell: Vec::new(),
@@ -283,16 +381,22 @@ impl NeighbourGrid {
     /// must apply to every fluid array (positions must be sorted to match).
     pub fn update_fluid(&mut self, fluid_pos: &[Vec3]) -> Vec<u32> {
         let (order, cells) = sort_by_cell(&self.lattice, fluid_pos);
-        self.fluid_cell_of = cell_of_particle(&cells);
+        self.fluid_layers = cells.layers(&self.lattice);
         self.fluid_cells = cells;
         let lattice = &self.lattice;
         let (fc, bc) = (&self.fluid_cells, &self.boundary_cells);
         let boundary_cells_seen: Vec<CellRanges>;
-        (self.fluid_fluid, (self.fluid_boundary, boundary_cells_seen)) = (0..fc.cell_count())
+        (
+            self.fluid_forward,
+            (self.fluid_boundary, boundary_cells_seen),
+        ) = (0..fc.cell_count())
             .into_par_iter()
             .map(|u| {
                 let c = fc.coords(lattice, u);
-                (fc.block(lattice, c), bc.block_with_cells(lattice, c))
+                (
+                    fc.forward_block(lattice, u),
+                    bc.block_with_cells(lattice, c),
+                )
             })
             .unzip();
         // Boundary cells seen by some fluid cell (each seen up to 27 times):
@@ -387,6 +491,67 @@ pub(crate) mod tests {
                 .collect();
             assert_eq!(found, brute);
         }
+    }
+
+    /// Over the forward halves of the blocks, every pair of particles within
+    /// the support is met exactly once, in the cell of the one first in key
+    /// order (so never a particle with itself, whose own cell comes first
+    /// in its forward half); and the layers are the cells by x.
+    #[test]
+    fn forward_blocks_meet_every_pair_once() {
+        // Sparse enough that some cells are empty, and with a gap in x.
+        let extent = Vec3::new(1.2, 0.8, 0.6);
+        let pts: Vec<Vec3> = pseudo_random_points(3000, 77, extent)
+            .into_iter()
+            .filter(|p| !(0.5..0.62).contains(&p.x))
+            .collect();
+        let support = 0.1;
+        let lattice = CellLattice::new(Vec3::zeros(), extent, support);
+        let (order, cells) = sort_by_cell(&lattice, &pts);
+        let sorted: Vec<Vec3> = order.iter().map(|&i| pts[i as usize]).collect();
+        let s2 = support * support;
+        let mut met = std::collections::HashMap::new();
+        for u in 0..cells.cell_count() {
+            let ranges = cells.forward_block(&lattice, u);
+            let own = cells.particles(u);
+            assert_eq!(ranges.iter().next().map(|r| r.start), Some(own.start));
+            for a in own {
+                // In the own cell, only those after a (as the pass does).
+                for range in ranges.iter() {
+                    for b in range.start.max(a + 1)..range.end {
+                        if (sorted[a] - sorted[b]).norm_squared() < s2 {
+                            *met.entry((a, b)).or_insert(0) += 1;
+                        }
+                    }
+                }
+            }
+        }
+        let mut expected = 0;
+        for a in 0..sorted.len() {
+            for b in a + 1..sorted.len() {
+                if (sorted[a] - sorted[b]).norm_squared() < s2 {
+                    expected += 1;
+                    assert_eq!(met.get(&(a, b)), Some(&1), "pair {a} {b}");
+                }
+            }
+        }
+        assert_eq!(met.len(), expected);
+        assert!(expected > 5 * sorted.len(), "{expected} pairs");
+        let layers = cells.layers(&lattice);
+        let mut next = 0;
+        for (n, layer) in layers.iter().enumerate() {
+            assert_eq!(layer.cells.start, next);
+            next = layer.cells.end;
+            for a in cells.particles_of(&layer.cells) {
+                assert_eq!(lattice.coords(&sorted[a])[0], layer.x);
+            }
+            assert!(n == 0 || layers[n - 1].x < layer.x);
+        }
+        assert_eq!(next, cells.cell_count());
+        assert!(
+            layers.windows(2).any(|w| w[1].x > w[0].x + 1),
+            "no gap in x"
+        );
     }
 
     /// The active boundary is exactly the boundary particles whose cell is

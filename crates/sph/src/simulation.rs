@@ -35,6 +35,7 @@ use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather};
 use crate::reduce::{max_by, sum_by};
+use crate::simd::F64x4;
 use crate::time_step::{Limiter, stable_dt};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -271,8 +272,10 @@ pub struct Simulation {
     grid: NeighbourGrid,
     rates: Rates,
     pred: Predicted,
-    /// Power of each fluid particle's pressure and viscous forces at the last evaluation.
-    force_power: Vec<ForcePower>,
+    /// Power of the pressure and viscous forces on the fluid at the last evaluation.
+    force_power: ForcePower,
+    /// The fluid pass's per-particle sums (kept so that a step allocates nothing).
+    pair_sums: Vec<F64x4>,
     /// (particle, density before) for every boundary density this step changed.
     boundary_undo: Vec<(u32, f64)>,
     totals: Totals,
@@ -346,7 +349,8 @@ impl Simulation {
             sink: None,
             grid,
             pred: Predicted::default(),
-            force_power: Vec::new(),
+            force_power: ForcePower::default(),
+            pair_sums: Vec::new(),
             boundary_undo: Vec::new(),
             totals: Totals::default(),
             steps: 0,
@@ -682,14 +686,13 @@ impl Simulation {
             p.eta2(),
             p.wall_viscosity_factor,
         );
-        self.force_power
-            .resize(self.rates.acc.len(), ForcePower::default());
         let out = FluidRatesOut {
             drho: &mut self.rates.drho,
             acc: &mut self.rates.acc,
-            power: &mut self.force_power,
+            sums: &mut self.pair_sums,
         };
-        let interactions = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
+        let found = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
+        self.force_power = found.power;
         self.times.fluid_rates += t.elapsed();
         let t = Instant::now();
         self.rates
@@ -698,7 +701,7 @@ impl Simulation {
         let t = Instant::now();
         self.energy_rates(&boundary_rates);
         self.times.diagnostics += t.elapsed();
-        interactions
+        found.interactions
     }
 
     /// The viscous and density-diffusion powers at the state the rates were
@@ -710,10 +713,11 @@ impl Simulation {
     fn energy_rates(&mut self, boundary_rates: &[f64]) {
         let n = self.rates.acc.len();
         let (f, fp) = (&self.fluid, &self.force_power);
-        let viscous = sum_by(n, |i| fp[i].viscous);
-        let fluid = sum_by(n, |i| {
-            fp[i].pressure + f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho[i]
-        });
+        let viscous = fp.viscous;
+        let fluid = fp.pressure
+            + sum_by(n, |i| {
+                f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho[i]
+            });
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
             let i = active[k] as usize;
@@ -975,7 +979,7 @@ mod tests {
                 max: Vec3::new(1.5, 1.5, 1.5),
             };
             let sim = Simulation::new(params, fluid, floor, domain, None).unwrap();
-            (sim.rates.acc[0], sim.force_power[0])
+            (sim.rates.acc[0], sim.force_power)
         };
         let (no_slip, p1) = accelerate(1.0);
         let (free_slip, p0) = accelerate(0.0);
