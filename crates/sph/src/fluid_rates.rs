@@ -314,13 +314,14 @@ fn cell_pairs<K: SmoothingKernel>(
         found.interactions += for_each_batch(me.pos, walls, 0, s2, batch, |batch, len| {
             me.wall_pairs(batch, len, walls, b, &mut lanes)
         });
-        let sum = |v: &Vector3<F64x4>| Vec3::new(v.x.sum(), v.y.sum(), v.z.sum());
-        let (pressure, viscous) = (sum(&lanes.pressure), sum(&lanes.viscous));
-        let acc = pressure + viscous;
-        window.add(a, F64x4([lanes.drho.sum(), acc.x, acc.y, acc.z]));
+        let acc = &lanes.acc;
+        window.add(
+            a,
+            F64x4([lanes.drho.sum(), acc.x.sum(), acc.y.sum(), acc.z.sum()]),
+        );
         let power = &mut found.power;
-        power.pressure += me.mass * me.vel.dot(&pressure) + lanes.power_of_b.pressure.sum();
-        power.viscous += me.mass * me.vel.dot(&viscous) + lanes.power_of_b.viscous.sum();
+        power.pressure -= me.mass * lanes.power.pressure.sum();
+        power.viscous += me.mass * lanes.power.viscous.sum();
     }
 }
 
@@ -335,35 +336,46 @@ struct ParticleA<'a, K> {
 }
 
 /// One particle's shares summed lane by lane (see [`crate::neighbour_batch`]),
-/// and the power of the forces its pairs put on its fluid neighbours b
-/// (only the fluid's total power is wanted, so it is summed where it is
-/// computed, not added into b).
+/// and the power of its pairs' forces.
+///
+/// Only the fluid's total power is wanted, and a pair's forces on its two
+/// particles are equal and opposite (m_a a_a = -m_b a_b, for either
+/// part), so the pair's power is m_a a_a . v_ab: with the factors of
+/// r_ab, m_a times the factor times v_ab . r_ab, summed here without m_a
+/// (multiplied in once per particle). For a wall pair v_ab = v_a, so the
+/// same is the power of the wall's force on a.
 struct RateLanes {
     drho: F64x4,
-    pressure: Vector3<F64x4>,
-    viscous: Vector3<F64x4>,
-    power_of_b: ForcePower<F64x4>,
+    acc: Vector3<F64x4>,
+    power: ForcePower<F64x4>,
 }
 
 impl Default for RateLanes {
     fn default() -> Self {
         Self {
             drho: F64x4::default(),
-            pressure: Vector3::zeros(),
-            viscous: Vector3::zeros(),
-            power_of_b: ForcePower::default(),
+            acc: Vector3::zeros(),
+            power: ForcePower::default(),
         }
     }
 }
 
 impl RateLanes {
-    /// Adds four pairs' shares: their d rho_a / dt and the factors of r_ab
-    /// of their pressure and viscous accelerations (`MomentumTerms::pair_factors`).
+    /// Adds four pairs' shares: their d rho_a / dt and their accelerations,
+    /// from the factors of r_ab of the pressure and viscous parts
+    /// (`MomentumTerms::pair_factors`), and their power (`v_ab . r_ab`).
     #[inline(always)]
-    fn add(&mut self, drho: F64x4, rab: &Vector3<F64x4>, (pressure, viscous): (F64x4, F64x4)) {
+    fn add(
+        &mut self,
+        drho: F64x4,
+        rab: &Vector3<F64x4>,
+        (pressure, viscous): (F64x4, F64x4),
+        vab_dot_rab: F64x4,
+    ) {
         self.drho += drho;
-        self.pressure -= rab * pressure;
-        self.viscous += rab * viscous;
+        self.acc += rab * (viscous - pressure);
+        self.power.pressure += pressure * vab_dot_rab;
+        self.power.viscous += viscous * vab_dot_rab;
     }
 }
 
@@ -388,8 +400,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         let mass_a = F64x4::splat(self.mass);
         batch.for_each_group(len, candidates, f, &pa, |f, g| {
             let (rab, r2, j) = (g.rab, g.r2, g.j);
-            let vb = lanes_of3(f.vel, j);
-            let vab = va - vb;
+            let vab = va - lanes_of3(f.vel, j);
+            let vr = vab.dot(&rab);
             let grad = self.kernel.grad_factor(r2.sqrt());
             let other = Neighbour {
                 mass: lanes_of(f.mass, j) * g.present,
@@ -406,15 +418,11 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
                 drho_b += ba;
             }
             let (for_a, (pressure_b, viscous_b)) =
-                (self.terms).pair_factors_both(a, mass_a, other, r2, grad, vab.dot(&rab), mu);
-            lanes.add(drho_a, &rab, for_a);
-            // b's accelerations: -pressure_b r_ba and viscous_b r_ba.
-            let (pressure, viscous) = (rab * pressure_b, -(rab * viscous_b));
-            let power = &mut lanes.power_of_b;
-            power.pressure += other.mass * vb.dot(&pressure);
-            power.viscous += other.mass * vb.dot(&viscous);
+                (self.terms).pair_factors_both(a, mass_a, other, r2, grad, vr, mu);
+            lanes.add(drho_a, &rab, for_a, vr);
+            // b's acceleration: (viscous_b - pressure_b) r_ba.
+            let acc_b = rab * (pressure_b - viscous_b);
             // Lanes to records: (d rho_b / dt, d v_b / dt) of each b.
-            let acc_b = pressure + viscous;
             let shares: [F64x4; 4] = std::array::from_fn(|l| {
                 F64x4([drho_b.0[l], acc_b.x.0[l], acc_b.y.0[l], acc_b.z.0[l]])
             });
@@ -446,9 +454,10 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
                 rho: lanes_of(w.rho, j),
                 p_over_rho2: lanes_of(w.p_over_rho2, j),
             };
+            let vr = va.dot(&rab);
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
-            let factors = self.terms.pair_factors(a, wall, r2, grad, va.dot(&rab), mu);
-            lanes.add(drho, &rab, factors);
+            let factors = self.terms.pair_factors(a, wall, r2, grad, vr, mu);
+            lanes.add(drho, &rab, factors, vr);
         });
     }
 }
