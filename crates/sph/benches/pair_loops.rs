@@ -127,11 +127,17 @@ fn force_loop(c: &mut Criterion) {
         let mut drho = vec![0.0; pos.len()];
         let mut acc = vec![Vec3::zeros(); pos.len()];
         let mut sums = Vec::new();
+        let mut drho_boundary = vec![0.0; walls.len()];
         let mut pass = || {
+            // As a step does: the active walls' rates back to zero.
+            for &i in &grid.active_boundary {
+                drho_boundary[i as usize] = 0.0;
+            }
             let out = FluidRatesOut {
                 drho: &mut drho,
                 acc: &mut acc,
                 sums: &mut sums,
+                drho_boundary: &mut drho_boundary,
             };
             fluid_rates(&sets, Some(&diffusion), &terms, out).interactions
         };

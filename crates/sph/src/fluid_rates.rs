@@ -21,12 +21,18 @@
 //! summed lane by lane and added to a's sums when its pairs are done; b's
 //! are added to b's sums pair by pair.
 //!
-//! Writing into b makes the pass a scatter, so it runs in two sweeps over
-//! the layers of cells (all cells of one x, [`Layer`]): a layer's pairs
-//! reach only itself and the next layer, so the even layers are evaluated
-//! side by side, then the odd ones. Each particle's sums get their terms in
-//! an order fixed by the cells alone, whatever the threads do: the results
-//! do not depend on the thread count.
+//! The fluid-wall pairs give each wall particle its continuity rate (eq. 3
+//! summed over the wall's fluid neighbours: m_a v_wa . grad_w W_wa, the
+//! same product as the fluid's share with the fluid's mass), added into the
+//! wall's rate, so the walls need no pass of their own.
+//!
+//! Writing into b and into walls makes the pass a scatter, so it runs in
+//! sweeps over bands of cells (a few rows of y in one layer of x,
+//! [`Layer`]) that reach only their own and the neighbouring rows and
+//! layers ([`plan_bands`]): the bands of one sweep write into disjoint
+//! particles and are evaluated side by side. Each particle's sums get their
+//! terms in an order fixed by the cells alone, whatever the threads do: the
+//! results do not depend on the thread count.
 //!
 //! Every pair's terms are bit for bit what one pair at a time computes;
 //! only the order of the sums differs from a pair-by-pair loop (rounding,
@@ -49,7 +55,8 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::ops::Range;
 
-/// Where the pass writes: one entry per fluid particle in each.
+/// Where the pass writes: one entry per fluid particle in each, and the
+/// walls' density rates.
 pub struct FluidRatesOut<'a> {
     /// d rho / dt (eq. 3, with diffusion).
     pub drho: &'a mut [f64],
@@ -58,6 +65,10 @@ pub struct FluidRatesOut<'a> {
     /// The sums as the pass adds them up, (d rho / dt, d v / dt without
     /// gravity) per particle in one record (kept from call to call).
     pub sums: &'a mut Vec<F64x4>,
+    /// d rho / dt of every boundary particle (eq. 3 over its fluid
+    /// neighbours): those of the active boundary must be zero on entry and
+    /// are summed here; the others have no fluid neighbour and stay zero.
+    pub drho_boundary: &'a mut [f64],
 }
 
 /// What the pass found besides the rates.
@@ -94,33 +105,34 @@ fn fluid_rates_with<K: SmoothingKernel>(
     terms: &MomentumTerms,
     out: FluidRatesOut<'_>,
 ) -> FluidRatesReport {
-    let FluidRatesOut { drho, acc, sums } = out;
+    let FluidRatesOut {
+        drho,
+        acc,
+        sums,
+        drho_boundary,
+    } = out;
     sums.clear();
     sums.resize(drho.len(), F64x4::default());
     let bands = plan_bands(sets.grid);
     let mut found = Vec::new();
-    for phase in 0..4 {
+    for phase in 0..PHASES {
+        let fluid = windows(&bands, phase, |b| &b.fluid, sums);
+        let walls = windows(&bands, phase, |b| &b.walls, drho_boundary);
+        let of_phase = bands.iter().filter(|b| b.phase == phase);
         // Collected, then added in band order: the same sum whatever the
         // threads did.
-        let of_phase: Vec<FluidRatesReport> = windows(&bands, phase, sums)
+        let of_phase: Vec<FluidRatesReport> = (of_phase.zip(fluid).zip(walls))
+            .collect::<Vec<_>>()
             .into_par_iter()
-            .map_init(Scratch::<2>::new, |scratch, (cells, mut window)| {
+            .map_init(Scratch::<2>::new, |scratch, ((band, fluid), walls)| {
                 let mut found = FluidRatesReport::default();
-                for cell in cells {
-                    cell_pairs(
-                        sets,
-                        diffusion,
-                        terms,
-                        cell,
-                        scratch,
-                        &mut window,
-                        &mut found,
-                    );
+                let mut sums = BandSums { fluid, walls };
+                for cell in band.cells.clone() {
+                    cell_pairs(sets, diffusion, terms, cell, scratch, &mut sums, &mut found);
                 }
                 found
             })
             .collect();
-        tracing::trace!(phase, bands = of_phase.len(), "fluid pairs");
         found.extend(of_phase);
     }
     drho.par_iter_mut()
@@ -151,112 +163,137 @@ fn rows_per_band(grid: &NeighbourGrid) -> u64 {
     (grid.fluid_layers.len() as u64 * rows / 128).clamp(2, rows.max(2))
 }
 
+/// The number of sweeps: three x colours by two band parities.
+const PHASES: usize = 6;
+
 /// A band of cells: those of one layer (one x) in `rows_per_band` rows of
 /// y, and the particles whose sums its pairs write into.
 struct Band {
-    /// 0-3: which of the four sweeps it is evaluated in.
+    /// `0..PHASES`: which sweep it is evaluated in.
     phase: usize,
     cells: Range<usize>,
-    /// Its own rows and the next one in its layer; the rows from one
+    /// Fluid: its own rows and the next one in its layer; the rows from one
     /// before to one after it in the next layer (x + 1), if there is one.
-    writes: [Range<usize>; 2],
+    fluid: [Range<usize>; 2],
+    /// Walls: the rows from one before to one after it in the layers x - 1,
+    /// x and x + 1 (the whole block of each of its cells).
+    walls: [Range<usize>; 3],
 }
 
 /// The fluid's cells cut into bands. A band's pairs reach the forward half
-/// of its cells' blocks ([`OccupiedCells::forward_block`]): its own rows
-/// and the next one in its layer, and the rows from one before to one
-/// after it in the next layer. So bands of the same x parity and band
-/// parity write into disjoint particles, and each of the four phases (x
-/// even or odd, band even or odd) evaluates its bands side by side.
+/// of its cells' fluid blocks ([`OccupiedCells::forward_block`]): its own
+/// rows and the next one in its layer, and the rows from one before to one
+/// after it in the next layer; and the walls of its cells' whole blocks,
+/// the rows from one before to one after it in layers x - 1 to x + 1. So
+/// bands of the same x modulo 3 and the same band parity write into
+/// disjoint particles of either set, and each of the six phases evaluates
+/// its bands side by side.
 fn plan_bands(grid: &NeighbourGrid) -> Vec<Band> {
-    let (cells, lattice) = (&grid.fluid_cells, &grid.lattice);
+    let (cells, walls, lattice) = (&grid.fluid_cells, &grid.boundary_cells, &grid.lattice);
     let rows = rows_per_band(grid);
     let ny = lattice.dims()[1];
-    let particles = |layer, rows| cells.particles_of(&cells.cells_in_rows(lattice, layer, rows));
+    let fluid = |x, rows| cells.particles_of(&cells.cells_in(lattice, x, rows));
+    let wall = |x: Option<u64>, rows| {
+        x.map_or(0..0, |x| {
+            walls.particles_of(&walls.cells_in(lattice, x, rows))
+        })
+    };
     let mut bands = Vec::new();
-    for (n, layer) in grid.fluid_layers.iter().enumerate() {
-        let next = grid.fluid_layers.get(n + 1).filter(|l| l.x == layer.x + 1);
+    for layer in &grid.fluid_layers {
+        let x = layer.x;
         for (b, y0) in (0..ny).step_by(rows as usize).enumerate() {
-            let own = cells.cells_in_rows(lattice, layer, y0..y0 + rows);
+            let own = cells.cells_in(lattice, x, y0..y0 + rows);
             if own.is_empty() {
                 continue;
             }
-            let here = particles(layer, y0..y0 + rows + 1);
-            let there = next.map_or(0..0, |next| {
-                particles(next, y0.saturating_sub(1)..y0 + rows + 1)
-            });
+            let around = y0.saturating_sub(1)..y0 + rows + 1;
             bands.push(Band {
-                phase: 2 * (layer.x % 2) as usize + b % 2,
+                phase: 2 * (x % 3) as usize + b % 2,
                 cells: own,
-                writes: [here, there],
+                fluid: [fluid(x, y0..y0 + rows + 1), fluid(x + 1, around.clone())],
+                walls: [
+                    wall(x.checked_sub(1), around.clone()),
+                    wall(Some(x), around.clone()),
+                    wall(Some(x + 1), around),
+                ],
             });
         }
     }
     bands
 }
 
-/// The bands of `phase` with the sums each writes into, cut off `sums`
-/// (disjoint within a phase, [`plan_bands`]).
-fn windows<'a>(
+/// For each band of `phase` (in order), the sums it writes into, cut off
+/// `sums` (disjoint within a phase, [`plan_bands`]); `writes` picks which
+/// of the band's ranges.
+fn windows<'a, T: Copy, const N: usize>(
     bands: &[Band],
     phase: usize,
-    sums: &'a mut [F64x4],
-) -> Vec<(Range<usize>, Window<'a>)> {
+    writes: impl Fn(&Band) -> &[Range<usize>; N],
+    sums: &'a mut [T],
+) -> Vec<Window<'a, T, N>> {
+    let of_phase: Vec<&Band> = bands.iter().filter(|b| b.phase == phase).collect();
     let mut ranges: Vec<(Range<usize>, usize, usize)> = Vec::new();
-    for (k, band) in bands.iter().enumerate().filter(|(_, b)| b.phase == phase) {
-        for (w, r) in band
-            .writes
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| !r.is_empty())
-        {
-            ranges.push((r.clone(), k, w));
+    for (k, band) in of_phase.iter().enumerate() {
+        for (w, r) in writes(band).iter().enumerate() {
+            if !r.is_empty() {
+                ranges.push((r.clone(), k, w));
+            }
         }
     }
     ranges.sort_unstable_by_key(|(r, _, _)| r.start);
-    let mut parts: Vec<[Part<'a>; 2]> = bands.iter().map(|_| Default::default()).collect();
+    let mut windows: Vec<Window<'a, T, N>> = (of_phase.iter())
+        .map(|_| Window {
+            parts: std::array::from_fn(|_| Part {
+                offset: usize::MAX,
+                sums: &mut [],
+            }),
+        })
+        .collect();
     let (mut rest, mut offset) = (sums, 0);
     for (r, k, w) in ranges {
         let (_, tail) = rest.split_at_mut(r.start - offset);
         let (part, tail) = tail.split_at_mut(r.len());
-        parts[k][w] = Part {
+        windows[k].parts[w] = Part {
             offset: r.start,
             sums: part,
         };
         (rest, offset) = (tail, r.end);
     }
-    (bands.iter().zip(parts))
-        .filter(|(band, _)| band.phase == phase)
-        .map(|(band, [here, there])| (band.cells.clone(), Window { here, there }))
-        .collect()
+    // An empty part takes the next part's offset (or stays at the end), so
+    // that `Window::add` never picks it.
+    for window in &mut windows {
+        let mut next = usize::MAX;
+        for part in window.parts.iter_mut().rev() {
+            if part.sums.is_empty() {
+                part.offset = next;
+            }
+            next = part.offset;
+        }
+    }
+    windows
 }
 
-/// Some particles' sums (`offset..offset + sums.len()` of the fluid): d rho /
-/// dt and the pair terms of eq. (4) (without gravity) in one record each,
-/// so that adding a pair's share is one vector addition.
-#[derive(Default)]
-struct Part<'a> {
+/// Some particles' sums: `offset..offset + sums.len()` of their set.
+struct Part<'a, T> {
     offset: usize,
-    sums: &'a mut [F64x4],
+    sums: &'a mut [T],
 }
 
-/// The sums a band writes into: its own layer's part, then the next
-/// layer's.
-struct Window<'a> {
-    here: Part<'a>,
-    there: Part<'a>,
+/// The sums a band writes into, in `N` parts of ascending particle
+/// numbers. For the fluid: d rho / dt and the pair terms of eq. (4)
+/// (without gravity) in one record per particle, so that adding a pair's
+/// share is one vector addition; for the walls, d rho / dt.
+struct Window<'a, T, const N: usize> {
+    parts: [Part<'a, T>; N],
 }
 
-impl Window<'_> {
-    /// Adds (d rho / dt, d v / dt) to particle `i`'s sums.
+impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
+    /// Adds `share` to particle `i`'s sums: in the last part that starts
+    /// at or before it (counted, not searched, so that there is no branch).
     #[inline(always)]
-    fn add(&mut self, i: usize, share: F64x4) {
-        let in_here = i - self.here.offset < self.here.sums.len();
-        let part = if in_here {
-            &mut self.here
-        } else {
-            &mut self.there
-        };
+    fn add(&mut self, i: usize, share: T) {
+        let k = (1..N).fold(0, |k, p| k + usize::from(i >= self.parts[p].offset));
+        let part = &mut self.parts[k];
         part.sums[i - part.offset] += share;
     }
 }
@@ -273,7 +310,7 @@ fn cell_pairs<K: SmoothingKernel>(
     terms: &MomentumTerms,
     cell: usize,
     scratch: &mut Scratch<2>,
-    window: &mut Window<'_>,
+    sums: &mut BandSums<'_>,
     found: &mut FluidRatesReport,
 ) {
     let (f, b, grid, k) = (&sets.fluid, &sets.boundary, sets.grid, &sets.kernel);
@@ -309,13 +346,13 @@ fn cell_pairs<K: SmoothingKernel>(
         };
         let mut lanes = RateLanes::default();
         found.interactions += 2 * for_each_batch(me.pos, fluid, n + 1, s2, batch, |batch, len| {
-            me.fluid_pairs(batch, len, fluid, f, diffusion, &mut lanes, window)
+            me.fluid_pairs(batch, len, fluid, f, diffusion, &mut lanes, &mut sums.fluid)
         });
         found.interactions += for_each_batch(me.pos, walls, 0, s2, batch, |batch, len| {
-            me.wall_pairs(batch, len, walls, b, &mut lanes)
+            me.wall_pairs(batch, len, walls, b, &mut lanes, &mut sums.walls)
         });
         let acc = &lanes.acc;
-        window.add(
+        sums.fluid.add(
             a,
             F64x4([lanes.drho.sum(), acc.x.sum(), acc.y.sum(), acc.z.sum()]),
         );
@@ -393,7 +430,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         f: &SetView<'_>,
         diffusion: Option<&DensityDiffusion>,
         lanes: &mut RateLanes,
-        window: &mut Window<'_>,
+        window: &mut Window<'_, F64x4, 2>,
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
@@ -434,7 +471,9 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
 
     /// The batch's boundary neighbours' shares of a's continuity and
     /// momentum, entries `0..len` (boundary particles are at rest:
-    /// v_ab = v_a; no diffusion).
+    /// v_ab = v_a; no diffusion), and a's share of each one's continuity
+    /// (eq. 3 for the wall: m_a v_wa . grad_w W_wa, the same product) into
+    /// `window`.
     #[inline(always)]
     fn wall_pairs(
         &self,
@@ -443,9 +482,11 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         candidates: &Candidates,
         w: &SetView<'_>,
         lanes: &mut RateLanes,
+        window: &mut Window<'_, f64, 3>,
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
+        let mass_a = F64x4::splat(self.mass);
         batch.for_each_group(len, candidates, w, &pa, |w, g| {
             let (rab, r2, j) = (g.rab, g.r2, g.j);
             let grad = self.kernel.grad_factor(r2.sqrt());
@@ -458,8 +499,18 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
             let factors = self.terms.pair_factors(a, wall, r2, grad, vr, mu);
             lanes.add(drho, &rab, factors, vr);
+            let drho_wall = continuity::pair_rate(mass_a, &va, &rab, grad);
+            for l in 0..g.valid {
+                window.add(j[l], drho_wall.0[l]);
+            }
         });
     }
+}
+
+/// The sums one band writes into.
+struct BandSums<'a> {
+    fluid: Window<'a, F64x4, 2>,
+    walls: Window<'a, f64, 3>,
 }
 
 #[cfg(test)]
@@ -536,11 +587,12 @@ mod tests {
         }
     }
 
-    /// Every fluid cell is in one band; a band writes into every particle
-    /// of its cells' forward blocks (so none outside its window); and the
-    /// bands of one phase write into disjoint particles (so they can run
-    /// side by side). Fluid in two lumps with empty layers between, and
-    /// lattices with one row and with many.
+    /// Every fluid cell is in one band; a band writes into every fluid
+    /// particle of its cells' forward blocks and every wall particle of
+    /// their whole blocks (so none outside its window); and the bands of
+    /// one phase write into disjoint particles of either set (so they can
+    /// run side by side). Fluid in two lumps with empty layers between,
+    /// walls all round, and lattices with one row and with many.
     #[test]
     fn the_bands_of_a_phase_write_into_disjoint_particles() {
         for (extent, dims) in [
@@ -553,8 +605,9 @@ mod tests {
                     .into_iter()
                     .map(|p| p + Vec3::new(0.8, 0.0, 0.0)),
             );
+            let walls = pseudo_random_points(6000, 5, dims);
             let lattice = CellLattice::new(Vec3::zeros(), dims, 0.05);
-            let (mut grid, _) = NeighbourGrid::new(lattice, &[]);
+            let (mut grid, _) = NeighbourGrid::new(lattice, &walls);
             grid.update_fluid(&pos);
             let bands = plan_bands(&grid);
             let cells = &grid.fluid_cells;
@@ -562,28 +615,59 @@ mod tests {
             for band in &bands {
                 for u in band.cells.clone() {
                     seen[u] += 1;
-                    for range in grid.fluid_forward[u].iter() {
-                        for i in range {
-                            assert!(band.writes.iter().any(|w| w.contains(&i)), "{i} from {u}");
-                        }
+                    for i in grid.fluid_forward[u].iter().flatten() {
+                        assert!(band.fluid.iter().any(|w| w.contains(&i)), "{i} from {u}");
+                    }
+                    for i in grid.fluid_boundary[u].iter().flatten() {
+                        assert!(
+                            band.walls.iter().any(|w| w.contains(&i)),
+                            "wall {i} from {u}"
+                        );
                     }
                 }
             }
             assert!(seen.iter().all(|&n| n == 1));
-            for phase in 0..4 {
-                let mut owner = vec![usize::MAX; pos.len()];
+            for phase in 0..PHASES {
+                let (mut fluid, mut wall) =
+                    (vec![usize::MAX; pos.len()], vec![usize::MAX; walls.len()]);
                 for (k, band) in bands.iter().enumerate().filter(|(_, b)| b.phase == phase) {
-                    for i in band.writes.iter().flat_map(|w| w.clone()) {
-                        assert!(
-                            owner[i] == usize::MAX || owner[i] == k,
-                            "phase {phase}: {i}"
-                        );
-                        owner[i] = k;
+                    for (owner, writes) in
+                        [(&mut fluid, &band.fluid[..]), (&mut wall, &band.walls[..])]
+                    {
+                        for i in writes.iter().flat_map(|w| w.clone()) {
+                            assert!(
+                                owner[i] == usize::MAX || owner[i] == k,
+                                "phase {phase}: {i}"
+                            );
+                            owner[i] = k;
+                        }
                     }
                 }
             }
             assert!(bands.len() > 8, "{} bands", bands.len());
         }
+    }
+
+    /// The walls' density rates the fluid pass sums are those of the walls'
+    /// own pass over their fluid neighbours (`boundary_density_rate`), to
+    /// rounding, and zero off the active boundary.
+    fn compare_wall_rates<K: SmoothingKernel>(sets: &PairSets<'_, K>, summed: &[f64]) {
+        let own = continuity::boundary_density_rate(sets);
+        let active = &sets.grid.active_boundary;
+        let scale = own.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+        assert!(scale > 0.0);
+        for (k, &i) in active.iter().enumerate() {
+            let error = (summed[i as usize] - own[k]).abs() / scale;
+            assert!(
+                error < 1e-13,
+                "wall {i}: {} against {}",
+                summed[i as usize],
+                own[k]
+            );
+        }
+        let rated: f64 = active.iter().map(|&i| summed[i as usize].abs()).sum();
+        let all: f64 = summed.iter().map(|r| r.abs()).sum();
+        assert_eq!(rated, all, "a rate off the active boundary");
     }
 
     fn compare<K: SmoothingKernel>(
@@ -593,12 +677,15 @@ mod tests {
     ) {
         let n = sets.fluid.pos.len();
         let (mut drho, mut acc) = (vec![0.0; n], vec![Vec3::zeros(); n]);
+        let mut drho_boundary = vec![0.0; sets.boundary.pos.len()];
         let out = FluidRatesOut {
             drho: &mut drho,
             acc: &mut acc,
             sums: &mut Vec::new(),
+            drho_boundary: &mut drho_boundary,
         };
         let found = fluid_rates(sets, diffusion, terms, out);
+        compare_wall_rates(sets, &drho_boundary);
         // The power's sum and its scale.
         let (mut power, mut power_scale) = ([0.0; 2], [0.0; 2]);
         let (f, b, k, s2) = (&sets.fluid, &sets.boundary, &sets.kernel, sets.support2());

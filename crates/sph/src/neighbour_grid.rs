@@ -195,18 +195,20 @@ impl OccupiedCells {
         layers
     }
 
-    /// The cells of `layer` whose y is in `rows` (a contiguous run: within
-    /// a layer the cells are in (y, z) order).
-    pub fn cells_in_rows(
+    /// The occupied cells at x whose y is in `rows` (a contiguous run: the
+    /// cells of one x are in (y, z) order).
+    pub fn cells_in(
         &self,
         lattice: &CellLattice,
-        layer: &Layer,
+        x: u64,
         rows: std::ops::Range<u64>,
     ) -> std::ops::Range<usize> {
-        let keys = &self.keys[layer.cells.clone()];
+        if x >= lattice.dims[0] {
+            return 0..0;
+        }
         let first = |y: u64| {
-            let key = lattice.key([layer.x, y.min(lattice.dims[1]), 0]);
-            layer.cells.start + keys.partition_point(|&k| k < key)
+            let key = lattice.key([x, y.min(lattice.dims[1]), 0]);
+            self.keys.partition_point(|&k| k < key)
         };
         first(rows.start)..first(rows.end)
     }

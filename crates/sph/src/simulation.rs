@@ -8,12 +8,12 @@
 //! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `wall_density`: at the predicted state v + dt/2 a, rho + dt/2 drho/dt,
-//!    extrapolated and mDBC walls take their density from the fluid, and
-//!    every active wall particle gets its continuity rate (eq. 3); pressures
-//!    from eq. (5);
+//!    extrapolated and mDBC walls take their density from the fluid;
+//!    pressures from eq. (5);
 //! 6. `fluid_rates`: continuity (eq. 3, with optional density diffusion) and
-//!    momentum (eq. 4) of the fluid at the same predicted state, in one pass
-//!    over each particle's neighbours ([`crate::fluid_rates`]);
+//!    momentum (eq. 4) of the fluid at the same predicted state, and every
+//!    active wall particle's continuity rate (eq. 3), in one pass over the
+//!    fluid's pairs ([`crate::fluid_rates`]);
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
 //!    back to the start of the step (its rates evaluated afresh there) and
@@ -22,7 +22,6 @@
 use crate::boundary_model::{
     BoundaryModel, extrapolated_boundary_density, modified_dynamic_boundary_density,
 };
-use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
@@ -671,8 +670,17 @@ impl Simulation {
     fn evaluate_rates_with<K: SmoothingKernel>(&mut self, kernel: K) -> u64 {
         let p = &self.params;
         let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
+        // The walls' rates are summed by the fluid pass: the last rated
+        // ones back to zero first (the rest are zero).
         let t = Instant::now();
-        let boundary_rates = continuity::boundary_density_rate(&sets);
+        let rates = &mut self.rates;
+        for &i in &rates.rated_boundary {
+            rates.drho_boundary[i as usize] = 0.0;
+        }
+        rates.rated_boundary.clear();
+        rates
+            .rated_boundary
+            .extend_from_slice(&self.grid.active_boundary);
         self.times.wall_density += t.elapsed();
 
         let t = Instant::now();
@@ -687,19 +695,16 @@ impl Simulation {
             p.wall_viscosity_factor,
         );
         let out = FluidRatesOut {
-            drho: &mut self.rates.drho,
-            acc: &mut self.rates.acc,
+            drho: &mut rates.drho,
+            acc: &mut rates.acc,
             sums: &mut self.pair_sums,
+            drho_boundary: &mut rates.drho_boundary,
         };
         let found = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
         self.force_power = found.power;
         self.times.fluid_rates += t.elapsed();
         let t = Instant::now();
-        self.rates
-            .set_boundary_rates(&self.grid.active_boundary, &boundary_rates);
-        self.times.wall_density += t.elapsed();
-        let t = Instant::now();
-        self.energy_rates(&boundary_rates);
+        self.energy_rates();
         self.times.diagnostics += t.elapsed();
         found.interactions
     }
@@ -710,7 +715,7 @@ impl Simulation {
     /// sum m P/rho^2 d rho/dt (fluid and boundary) + sum m v . a_pressure = 0
     /// (boundary particles at rest included). What the sum is not zero by is
     /// the diffusion term's elastic power, computed so without a pair loop of its own.
-    fn energy_rates(&mut self, boundary_rates: &[f64]) {
+    fn energy_rates(&mut self) {
         let n = self.rates.acc.len();
         let (f, fp) = (&self.fluid, &self.force_power);
         let viscous = fp.viscous;
@@ -721,7 +726,8 @@ impl Simulation {
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
             let i = active[k] as usize;
-            self.boundary.mass[i] * self.pred.p_over_rho2_boundary[i] * boundary_rates[k]
+            let rate = self.rates.drho_boundary[i];
+            self.boundary.mass[i] * self.pred.p_over_rho2_boundary[i] * rate
         });
         self.totals.energy.viscous_power = viscous;
         self.totals.energy.diffusion_power = fluid + boundary;
