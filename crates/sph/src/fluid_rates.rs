@@ -500,8 +500,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             let factors = self.terms.pair_factors(a, wall, r2, grad, vr, mu);
             lanes.add(drho, &rab, factors, vr);
             let drho_wall = continuity::pair_rate(mass_a, &va, &rab, grad);
-            for l in 0..g.valid {
-                window.add(j[l], drho_wall.0[l]);
+            for (&j, &rate) in j.iter().zip(&drho_wall.0).take(g.valid) {
+                window.add(j, rate);
             }
         });
     }
