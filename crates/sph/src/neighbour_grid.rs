@@ -350,13 +350,16 @@ pub struct NeighbourGrid {
     pub active_boundary: Vec<u32>,
     /// For each active boundary particle, its entry in `boundary_fluid`.
     pub active_boundary_cell: Vec<u32>,
-    /// Per active boundary cell: fluid ranges of its block.
+    /// Per active boundary cell: fluid ranges of its block (empty unless
+    /// [`NeighbourGrid::set_boundary_blocks`] wants them).
     pub boundary_fluid: Vec<CellRanges>,
     /// Per active boundary cell: the occupied boundary cell it is.
     pub active_boundary_cells: Vec<u32>,
     /// Per occupied boundary cell: seen by a fluid cell this step (kept from
     /// step to step, so that marking allocates nothing).
     boundary_cell_seen: Vec<bool>,
+    /// Whether `boundary_fluid` is built.
+    boundary_blocks: bool,
 }
 
 impl NeighbourGrid {
@@ -375,8 +378,18 @@ impl NeighbourGrid {
             boundary_fluid: Vec::new(),
             active_boundary_cells: Vec::new(),
             boundary_cell_seen: Vec::new(),
+            boundary_blocks: true,
         };
         (grid, order)
+    }
+
+    /// Whether [`NeighbourGrid::update_fluid`] builds `boundary_fluid`, each
+    /// active boundary cell's fluid block (yes unless told otherwise): only
+    /// what walls compute from the fluid around them needs it (their
+    /// density from the fluid, [`crate::continuity::boundary_density_rate`]);
+    /// the walls' continuity in the fluid pass does not.
+    pub fn set_boundary_blocks(&mut self, wanted: bool) {
+        self.boundary_blocks = wanted;
     }
 
     /// Rebuilds the fluid side of the grid; returns the permutation the caller
@@ -414,10 +427,13 @@ impl NeighbourGrid {
         let active: Vec<u32> = (seen.iter().enumerate())
             .filter_map(|(u, &s)| s.then_some(u as u32))
             .collect();
-        self.boundary_fluid = active
-            .par_iter()
-            .map(|&u| fc.block(lattice, bc.coords(lattice, u as usize)))
-            .collect();
+        self.boundary_fluid.clear();
+        if self.boundary_blocks {
+            self.boundary_fluid = active
+                .par_iter()
+                .map(|&u| fc.block(lattice, bc.coords(lattice, u as usize)))
+                .collect();
+        }
         self.active_boundary.clear();
         self.active_boundary_cell.clear();
         for (k, &u) in active.iter().enumerate() {

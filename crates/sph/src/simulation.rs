@@ -367,6 +367,10 @@ impl Simulation {
         // start from the extrapolated hydrostatic pressure and then evolve it
         // by continuity; the other models set it from the fluid every evaluation.
         sim.set_boundary_density_from_fluid();
+        // From now on only walls that take their density from the fluid read
+        // its blocks around them (built from the next grid on).
+        let from_fluid = sim.params.boundary.sets_wall_density_from_fluid();
+        sim.grid.set_boundary_blocks(from_fluid);
         sim.predict(0.0);
         sim.evaluate_rates();
         Ok(sim)
