@@ -10,16 +10,18 @@ use std::path::Path;
 
 /// Measured per thread on the 2-core reference machine (release build):
 /// fluid particle-steps per second, and boundary particles per second of the
-/// per-step boundary work, fitted to three runs (2026-12-17, e224c49, two
-/// threads; step wall time over steps): cases/valley.ron, 6.06 ms per step
-/// with 4,982 fluid and 111,124 boundary particles; dambreak-box.ron, 5.72
-/// ms with 4,800 and 37,416; malpasset.ron at 10 m to 5 s, 53.0 ms with
-/// 47,904 and 2,198,334. These give 5.97, 5.40 and 63 ms. (The boundary's
-/// cost is that of its active part, which the total only roughly stands
-/// for, so Malpasset's is over-estimated: the safe side. Before, 4.4e5 and
-/// 3.0e7 gave 7.51, 6.08 and 91 ms.)
-pub const FLUID_STEPS_PER_S_PER_THREAD: f64 = 4.4e5;
-pub const BOUNDARY_STEPS_PER_S_PER_THREAD: f64 = 1.0e8;
+/// per-step boundary work, fitted to three runs (2026-12-17, third session,
+/// b8c7628, two threads; step wall time over steps): cases/valley.ron to
+/// 8 s, 3.32 ms per step with 4,982 fluid and 111,124 boundary particles;
+/// dambreak-box.ron, 3.10 ms with 4,800 and 37,416; malpasset.ron at 10 m
+/// to 5 s, 26.7 ms with 47,904 and 2,198,334. These give 3.84, 3.52 and
+/// 40 ms, rounded to the safe side: the machine ran faster that session
+/// than the one before (the same binary 1.2 times), and the boundary's cost
+/// is that of its active part, which the total only roughly stands for, so
+/// Malpasset's is over-estimated. (Before: 4.4e5 and 1.0e8, fitted to
+/// e224c49, which gave 5.97, 5.40 and 63 ms against 6.06, 5.72 and 53.0.)
+pub const FLUID_STEPS_PER_S_PER_THREAD: f64 = 7.0e5;
+pub const BOUNDARY_STEPS_PER_S_PER_THREAD: f64 = 2.0e8;
 
 #[derive(Serialize)]
 struct Domain {
