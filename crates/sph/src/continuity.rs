@@ -22,7 +22,10 @@ pub fn pair_rate<R: Real>(mass_b: R, vab: &Vector3<R>, rab: &Vector3<R>, grad: R
 
 /// d rho / dt of each active boundary particle (`grid.active_boundary`, in
 /// that order) from the fluid around it; the others have no fluid neighbour
-/// and a rate of zero. Batched as the fluid's rates are
+/// and a rate of zero. (A step sums these in the fluid pass instead, from
+/// the same fluid-wall pairs, [`crate::fluid_rates`]; this pass of the
+/// walls' own is its reference in the tests, and needs the grid's
+/// `boundary_fluid` blocks.) Batched as the fluid's rates are
 /// ([`crate::neighbour_batch`]): per active boundary cell the fluid
 /// candidates, per boundary particle its neighbours four at a time.
 pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<f64> {

@@ -29,7 +29,7 @@
 //! Writing into b and into walls makes the pass a scatter, so it runs in
 //! sweeps over bands of cells (a few rows of y in one layer of x,
 //! [`Layer`]) that reach only their own and the neighbouring rows and
-//! layers ([`plan_bands`]): the bands of one sweep write into disjoint
+//! layers (`plan_bands`): the bands of one sweep write into disjoint
 //! particles and are evaluated side by side. Each particle's sums get their
 //! terms in an order fixed by the cells alone, whatever the threads do: the
 //! results do not depend on the thread count.
