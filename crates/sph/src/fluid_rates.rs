@@ -28,8 +28,8 @@
 //!
 //! Writing into b and into walls makes the pass a scatter, so it runs in
 //! sweeps over bands of cells (a few rows of y in one layer of x,
-//! [`Layer`]) that reach only their own and the neighbouring rows and
-//! layers (`plan_bands`): the bands of one sweep write into disjoint
+//! [`OccupiedCells::layers`]) that reach only their own and the
+//! neighbouring rows and layers (`plan_bands`): the bands of one sweep write into disjoint
 //! particles and are evaluated side by side. Each particle's sums get their
 //! terms in an order fixed by the cells alone, whatever the threads do: the
 //! results do not depend on the thread count.
@@ -48,7 +48,7 @@ use crate::neighbour_batch::{
 };
 use crate::neighbour_grid::NeighbourGrid;
 #[cfg(doc)]
-use crate::neighbour_grid::{Layer, OccupiedCells};
+use crate::neighbour_grid::OccupiedCells;
 use crate::particles::Vec3;
 use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
@@ -199,8 +199,7 @@ fn plan_bands(grid: &NeighbourGrid) -> Vec<Band> {
         })
     };
     let mut bands = Vec::new();
-    for layer in &grid.fluid_layers {
-        let x = layer.x;
+    for &x in &grid.fluid_layers {
         for (b, y0) in (0..ny).step_by(rows as usize).enumerate() {
             let own = cells.cells_in(lattice, x, y0..y0 + rows);
             if own.is_empty() {

@@ -8,9 +8,9 @@
 //! keys, so a 3x3x3 block is nine contiguous particle ranges, found by one
 //! binary search per x and short gallops from there. The fluid's own pairs
 //! are each wanted once, so a fluid cell also gets the forward half of its
-//! block ([`OccupiedCells::forward_block`]), and the cells of one x (a layer,
-//! contiguous in key order, [`Layer`]) are listed for the fluid pass to cut
-//! into bands. Nothing here depends on
+//! block ([`OccupiedCells::forward_block`]), and the x that hold fluid cells
+//! (layers, each contiguous in key order, [`OccupiedCells::layers`]) are
+//! listed for the fluid pass to cut into bands. Nothing here depends on
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
@@ -180,18 +180,12 @@ impl OccupiedCells {
         out
     }
 
-    /// The occupied cells of each x of the lattice that has any, in key
-    /// order: each a contiguous run of cells and of particles.
-    pub fn layers(&self, lattice: &CellLattice) -> Vec<Layer> {
+    /// The x of the lattice that hold occupied cells, ascending (each a
+    /// layer of cells one cell thick, contiguous in key order).
+    pub fn layers(&self, lattice: &CellLattice) -> Vec<u64> {
         let per_x = lattice.dims[1] * lattice.dims[2];
-        let mut layers: Vec<Layer> = Vec::new();
-        for (u, &k) in self.keys.iter().enumerate() {
-            let x = k / per_x;
-            match layers.last_mut() {
-                Some(last) if last.x == x => last.cells.end = u + 1,
-                _ => layers.push(Layer { x, cells: u..u + 1 }),
-            }
-        }
+        let mut layers: Vec<u64> = self.keys.iter().map(|&k| k / per_x).collect();
+        layers.dedup();
         layers
     }
 
@@ -227,16 +221,6 @@ impl OccupiedCells {
     pub fn particles(&self, u: usize) -> std::ops::Range<usize> {
         self.starts[u] as usize..self.starts[u + 1] as usize
     }
-}
-
-/// The occupied cells of one x of the lattice (a slab of cells one cell
-/// thick, [`OccupiedCells::layers`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Layer {
-    /// The cells' x coordinate on the lattice.
-    pub x: u64,
-    /// Their numbers among the occupied cells.
-    pub cells: std::ops::Range<usize>,
 }
 
 /// The first index at or after `from` where `before` turns false (`keys`
@@ -337,8 +321,8 @@ pub fn for_each_neighbour(
 pub struct NeighbourGrid {
     pub lattice: CellLattice,
     pub fluid_cells: OccupiedCells,
-    /// The fluid cells by x (slabs one cell thick).
-    pub fluid_layers: Vec<Layer>,
+    /// The x that hold fluid cells, ascending ([`OccupiedCells::layers`]).
+    pub fluid_layers: Vec<u64>,
     pub boundary_cells: OccupiedCells,
     /// Per fluid cell: fluid ranges of the forward half of its block
     /// ([`OccupiedCells::forward_block`]; the fluid's pairs are each
@@ -556,20 +540,11 @@ pub(crate) mod tests {
         assert_eq!(met.len(), expected);
         assert!(expected > 5 * sorted.len(), "{expected} pairs");
         let layers = cells.layers(&lattice);
-        let mut next = 0;
-        for (n, layer) in layers.iter().enumerate() {
-            assert_eq!(layer.cells.start, next);
-            next = layer.cells.end;
-            for a in cells.particles_of(&layer.cells) {
-                assert_eq!(lattice.coords(&sorted[a])[0], layer.x);
-            }
-            assert!(n == 0 || layers[n - 1].x < layer.x);
-        }
-        assert_eq!(next, cells.cell_count());
-        assert!(
-            layers.windows(2).any(|w| w[1].x > w[0].x + 1),
-            "no gap in x"
-        );
+        let mut xs: Vec<u64> = sorted.iter().map(|p| lattice.coords(p)[0]).collect();
+        xs.sort();
+        xs.dedup();
+        assert_eq!(layers, xs);
+        assert!(layers.windows(2).any(|w| w[1] > w[0] + 1), "no gap in x");
     }
 
     /// The active boundary is exactly the boundary particles whose cell is
