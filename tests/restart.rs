@@ -162,6 +162,46 @@ fn a_run_resumed_from_its_checkpoint_is_bit_identical_on_any_thread_count() {
     assert_same_run(&full, &part);
 }
 
+/// A run whose c_s follows the flow raises it during the run (the collapse's
+/// front outruns the free fall from the column's top), keeps its energy
+/// budget closed, and resumed from a checkpoint taken after a raise gives
+/// the same run: the checkpoint carries c_s.
+#[test]
+fn a_run_whose_sound_speed_follows_the_flow_resumes_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path());
+    let (full, part) = (dir.path().join("full"), dir.path().join("part"));
+    let from_flow = ["--set", "fluid.sound_speed=from_flow"];
+    let s = common::run_case(&case, &full, &from_flow);
+    assert_eq!(s["status"], "ok");
+    let (c0, c1) = (
+        s["sound_speed_initial_m_s"].as_f64().unwrap(),
+        s["sound_speed_m_s"].as_f64().unwrap(),
+    );
+    // 10 sqrt(2 g 0.3 m) at the start.
+    assert!(
+        (c0 - 10.0 * (2.0f64 * 9.81 * 0.3).sqrt()).abs() < 1e-9,
+        "{c0}"
+    );
+    assert!(c1 > 1.2 * c0, "c_s {c0} -> {c1}");
+    assert_eq!(
+        s["scheme"]["sound_speed_rule"]["follow_flow"]["factor"],
+        10.0
+    );
+    let drift = s["energy_budget_drift"].as_f64().unwrap();
+    assert!(drift.abs() < 1e-3, "energy budget drift {drift}");
+
+    let mut to = from_flow.to_vec();
+    to.extend(["--until", "0.27"]);
+    let p = common::run_case(&case, &part, &to);
+    assert!(
+        p["sound_speed_m_s"].as_f64().unwrap() > c0,
+        "raised before the checkpoint"
+    );
+    resume(&part, &["--until", "0.4"]);
+    assert_same_run(&full, &part);
+}
+
 #[test]
 // Nothing here that the I/O features change: the default pass runs it, the
 // all-features pass (CI's second) need not run it again.

@@ -180,7 +180,10 @@ struct Summary<'a> {
     scheme: &'a dambreak_sph::SchemeParams,
     spacing_m: f64,
     h_over_dx: f64,
+    /// c_s at the end (raised during the run where it follows the flow).
     sound_speed_m_s: f64,
+    /// c_s as the case set it.
+    sound_speed_initial_m_s: f64,
     drop_height_m: f64,
     fluid_particles: usize,
     fluid_particles_final: usize,
@@ -573,6 +576,7 @@ fn drive(
     let mut sim = built
         .into_simulation()
         .map_err(|e| RunError::Input(e.to_string()))?;
+    let sound_speed_initial = sim.params().eos.sound_speed;
     let frames_dir = opts.out.join("frames");
     let end = opts.until.unwrap_or(case.run.end_time_s);
     let mut probes = crate::probes::build(case, spacing, sim.params().h, &offset);
@@ -864,6 +868,7 @@ fn drive(
         spacing_m: spacing,
         h_over_dx: sim.params().h / spacing,
         sound_speed_m_s: sim.params().eos.sound_speed,
+        sound_speed_initial_m_s: sound_speed_initial,
         drop_height_m: drop_height,
         fluid_particles,
         fluid_particles_final: sim.fluid().len(),

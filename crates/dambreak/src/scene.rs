@@ -3,8 +3,8 @@
 use crate::terrain_scene::{self, TerrainReport};
 use dambreak_io::case::{Case, Scene, SoundSpeed, Tank, Triple};
 use dambreak_sph::{
-    BoundaryParticles, Domain, FluidParticles, SchemeParams, Simulation, Sink, Solid, Tait,
-    TankWalls, Vec3, setup,
+    BoundaryParticles, Domain, FluidParticles, SchemeParams, Simulation, Sink, Solid,
+    SoundSpeedRule, Tait, TankWalls, Vec3, setup,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -72,8 +72,15 @@ pub fn build(case: &Case, case_file: &Path) -> Result<Built, String> {
     }
 }
 
-/// c_s from the case: eq. (6), c_s = 10 V, with V = sqrt(2 g H) unless given.
-pub fn sound_speed(case: &Case, drop_height: f64) -> Result<f64, String> {
+/// c_s from the case, eq. (6), c_s = 10 V, and whether it follows the flow:
+/// V = sqrt(2 g H) with H the scene's `drop_height` unless given, or for
+/// `from_flow` V = sqrt(2 g D) with D the depth of the `deepest_water` at the
+/// start, raised with the flow's largest speed during the run.
+pub fn sound_speed(
+    case: &Case,
+    drop_height: f64,
+    deepest_water: f64,
+) -> Result<(f64, SoundSpeedRule), String> {
     let g = v(case.gravity_m_s2).norm();
     let free_fall = |height: f64| {
         if g > 0.0 {
@@ -81,24 +88,40 @@ pub fn sound_speed(case: &Case, drop_height: f64) -> Result<f64, String> {
                 Tait::velocity_for_drop_height(g, height),
             ))
         } else {
-            Err("fluid.sound_speed = auto needs gravity to estimate V; give `value(c)` or `velocity(V)`".to_string())
+            let name = match case.fluid.sound_speed {
+                SoundSpeed::FromFlow => "from_flow",
+                SoundSpeed::DropHeight(_) => "drop_height(H)",
+                _ => "auto",
+            };
+            Err(format!(
+                "fluid.sound_speed = {name} needs gravity to estimate V; give `value(c)` or `velocity(V)`"
+            ))
         }
     };
+    let fixed = |c: f64| (c, SoundSpeedRule::Fixed);
     match case.fluid.sound_speed {
-        SoundSpeed::Auto => free_fall(drop_height),
-        SoundSpeed::DropHeight(height) => free_fall(height),
-        SoundSpeed::Velocity(vel) => Ok(Tait::sound_speed_for_velocity(vel)),
-        SoundSpeed::Value(c) => Ok(c),
+        SoundSpeed::Auto => free_fall(drop_height).map(fixed),
+        SoundSpeed::DropHeight(height) => free_fall(height).map(fixed),
+        SoundSpeed::Velocity(vel) => Ok(fixed(Tait::sound_speed_for_velocity(vel))),
+        SoundSpeed::Value(c) => Ok(fixed(c)),
+        SoundSpeed::FromFlow => {
+            free_fall(deepest_water).map(|c| (c, SoundSpeedRule::SEED_FOLLOW_FLOW))
+        }
     }
 }
 
 /// The solver parameters of a case at particle spacing `dx`.
-pub fn scheme_params(case: &Case, dx: f64, sound_speed: f64) -> SchemeParams {
+pub fn scheme_params(
+    case: &Case,
+    dx: f64,
+    (sound_speed, sound_speed_rule): (f64, SoundSpeedRule),
+) -> SchemeParams {
     let eos = Tait::new(case.fluid.density_kg_m3, sound_speed, case.fluid.gamma);
     SchemeParams {
         kernel: case.kernel(),
         h: case.h_over_dx() * dx,
         eos,
+        sound_speed_rule,
         viscosity: case.fluid.viscosity_pa_s,
         artificial_viscosity: case.artificial_viscosity(),
         xi: case.scheme.xi,
@@ -183,7 +206,12 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
         .map(|b| b.max.2)
         .fold(f64::NEG_INFINITY, f64::max);
     let drop_height = water_top - inner_min.z;
-    let params = scheme_params(case, dx, sound_speed(case, drop_height)?);
+    let deepest_water = tank
+        .water
+        .iter()
+        .map(|b| b.max.2 - b.min.2)
+        .fold(0.0, f64::max);
+    let params = scheme_params(case, dx, sound_speed(case, drop_height, deepest_water)?);
     let eos = params.eos;
 
     // Each block and the tank interior get the lattice that fits them exactly.

@@ -300,7 +300,14 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
         .copied()
         .fold(f64::NEG_INFINITY, f64::max);
     let drop_height = (water_top - stats.min).max(dx);
-    let params = scheme_params(case, dx, sound_speed(case, drop_height)?);
+    // The deepest particle's own depth, which sets its hydrostatic pressure.
+    let deepest_water = water
+        .pos
+        .iter()
+        .zip(&water.surface)
+        .map(|(p, top)| top - p.z)
+        .fold(dx, f64::max);
+    let params = scheme_params(case, dx, sound_speed(case, drop_height, deepest_water)?);
     let eos = params.eos;
     let g = params.gravity.norm();
 

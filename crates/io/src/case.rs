@@ -195,6 +195,11 @@ pub enum SoundSpeed {
     Velocity(f64),
     /// H given \[m\]; V = sqrt(2 g H), c_s = 10 V.
     DropHeight(f64),
+    /// V the largest fluid speed reached so far: c_s starts at 10 sqrt(2 g D)
+    /// with D the depth of the deepest water at the start (its hydrostatic
+    /// pressure then compresses it by at most 0.5 %), and is raised to 11 V
+    /// whenever 10 V exceeds it; never lowered.
+    FromFlow,
 }
 
 /// Numerical scheme; unset fields come from the preset.
@@ -719,7 +724,7 @@ impl Case {
             );
         }
         match self.fluid.sound_speed {
-            SoundSpeed::Auto => {}
+            SoundSpeed::Auto | SoundSpeed::FromFlow => {}
             SoundSpeed::Value(v) => positive("fluid.sound_speed", v)?,
             SoundSpeed::Velocity(v) => positive("fluid.sound_speed", v)?,
             SoundSpeed::DropHeight(v) => positive("fluid.sound_speed", v)?,

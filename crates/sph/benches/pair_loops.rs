@@ -36,6 +36,7 @@ fn params(dx: f64, eos: Tait) -> SchemeParams {
         kernel: KernelKind::CubicSpline,
         h: 1.3 * dx,
         eos,
+        sound_speed_rule: SoundSpeedRule::Fixed,
         viscosity: 1e-3,
         artificial_viscosity: 0.01,
         xi: CLEARY_XI_3D,

@@ -50,6 +50,61 @@ impl Tait {
     }
 }
 
+/// Whether c_s may change during a run. Eq. (6) asks c_s = 10 V with V the
+/// largest flow speed, which a case can only guess before the run (free fall
+/// from the highest water to the lowest ground, say: far too fast on a long
+/// terrain); following the flow takes V as the largest speed reached so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SoundSpeedRule {
+    /// c_s stays as the case set it.
+    #[default]
+    Fixed,
+    /// Whenever `factor` times the largest fluid speed exceeds c_s, c_s is
+    /// raised to `headroom` times that (so that it is raised a few times in a
+    /// run, not every step); it is never lowered. The case's c_s is the floor.
+    FollowFlow { factor: f64, headroom: f64 },
+}
+
+impl SoundSpeedRule {
+    /// Eq. (6)'s c_s = 10 V, raised by 10 % at a time.
+    pub const SEED_FOLLOW_FLOW: SoundSpeedRule = SoundSpeedRule::FollowFlow {
+        factor: 10.0,
+        headroom: 1.1,
+    };
+
+    /// The raised c_s for the largest fluid speed `v_max`, or `None` while `c`
+    /// is fast enough.
+    pub fn raised(&self, c: f64, v_max: f64) -> Option<f64> {
+        match *self {
+            SoundSpeedRule::Fixed => None,
+            SoundSpeedRule::FollowFlow { factor, headroom } => {
+                (factor * v_max > c).then_some(factor * v_max * headroom)
+            }
+        }
+    }
+
+    /// Checks the factors; the message names the first that is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            SoundSpeedRule::Fixed => Ok(()),
+            SoundSpeedRule::FollowFlow { factor, headroom } => {
+                if !(factor.is_finite() && factor >= 1.0) {
+                    Err(format!(
+                        "sound speed factor = {factor}, expected a finite value >= 1 (c_s = factor V)"
+                    ))
+                } else if !(headroom.is_finite() && headroom >= 1.0) {
+                    Err(format!(
+                        "sound speed headroom = {headroom}, expected a finite value >= 1"
+                    ))
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -70,5 +125,21 @@ mod tests {
         let d = 1e-4;
         let dpdrho = (eos.pressure(1000.0 + d) - eos.pressure(1000.0 - d)) / (2.0 * d);
         assert!((dpdrho - 2500.0).abs() / 2500.0 < 1e-6);
+    }
+
+    #[test]
+    fn following_the_flow_raises_c_only_past_ten_times_the_speed() {
+        let rule = SoundSpeedRule::SEED_FOLLOW_FLOW;
+        assert_eq!(rule.raised(100.0, 9.9), None);
+        assert_eq!(rule.raised(100.0, 10.0), None);
+        let c = rule.raised(100.0, 12.0).unwrap();
+        assert!((c - 132.0).abs() < 1e-12, "{c}");
+        assert_eq!(SoundSpeedRule::Fixed.raised(100.0, 1e3), None);
+        assert!(rule.validate().is_ok());
+        let bad = SoundSpeedRule::FollowFlow {
+            factor: 10.0,
+            headroom: 0.9,
+        };
+        assert!(bad.validate().unwrap_err().contains("headroom"));
     }
 }

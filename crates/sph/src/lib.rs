@@ -14,7 +14,8 @@
 //! let dx = 0.1;
 //! let eos = Tait::new(1000.0, 20.0, 7);
 //! let params = SchemeParams {
-//!     kernel: KernelKind::CubicSpline, h: 1.3 * dx, eos, viscosity: 1e-3, artificial_viscosity: 0.0,
+//!     kernel: KernelKind::CubicSpline, h: 1.3 * dx, eos, sound_speed_rule: SoundSpeedRule::Fixed,
+//!     viscosity: 1e-3, artificial_viscosity: 0.0,
 //!     xi: CLEARY_XI_3D, wall_viscosity_factor: 1.0, eta2_over_h2: 0.01, gravity: Vec3::new(0.0, 0.0, -9.81),
 //!     density_diffusion: Some(0.1), boundary: BoundaryModel::Dynamic, time_step: TimeStepFactors::default(), density_band: (0.8, 1.25),
 //! };
@@ -56,7 +57,7 @@ pub mod time_step;
 
 pub use boundary_model::BoundaryModel;
 pub use domain::{Domain, Sink, Solid, TankWalls};
-pub use equation_of_state::Tait;
+pub use equation_of_state::{SoundSpeedRule, Tait};
 pub use error::SphError;
 pub use kernel::KernelKind;
 pub use momentum::CLEARY_XI_3D;

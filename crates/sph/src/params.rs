@@ -1,7 +1,7 @@
 //! Scheme parameters: everything the solver needs besides the particles.
 
 use crate::boundary_model::BoundaryModel;
-use crate::equation_of_state::Tait;
+use crate::equation_of_state::{SoundSpeedRule, Tait};
 use crate::kernel::KernelKind;
 use crate::particles::Vec3;
 use serde::{Deserialize, Serialize};
@@ -38,6 +38,9 @@ pub struct SchemeParams {
     /// Smoothing length h \[m\]; the kernel support is 2h.
     pub h: f64,
     pub eos: Tait,
+    /// Whether c_s follows the flow's largest speed during the run (eq. 6).
+    #[serde(default)]
+    pub sound_speed_rule: SoundSpeedRule,
     /// Dynamic viscosity mu [Pa s] of the fluid in Cleary's viscous term.
     pub viscosity: f64,
     /// Monaghan's artificial-viscosity alpha, applied as an extra Cleary
@@ -72,6 +75,7 @@ impl SchemeParams {
             kernel: KernelKind::CubicSpline,
             h: 1.3 * dx,
             eos: Tait::new(1000.0, 20.0, 7),
+            sound_speed_rule: SoundSpeedRule::Fixed,
             viscosity: 1e-3,
             artificial_viscosity: 0.0,
             xi: crate::CLEARY_XI_3D,
@@ -140,6 +144,7 @@ impl SchemeParams {
                 ));
             }
         }
+        self.sound_speed_rule.validate()?;
         let (lo, hi) = self.density_band;
         if !(lo > 0.0 && lo < 1.0 && hi > 1.0 && hi.is_finite()) {
             return Err(format!(

@@ -98,6 +98,10 @@ struct EnergyLedger {
     diffusion: f64,
     /// Kinetic + potential + elastic energy of the fluid removed (outflow, sink).
     removed: f64,
+    /// Minus the elastic energy that raising c_s added (the equation of state
+    /// stiffens under the same densities; see [`crate::SoundSpeedRule`]).
+    #[serde(default)]
+    sound_speed_raise: f64,
     /// integral of sum_b m_b P_b/rho_b^2 (continuity rate of b) dt: the energy the
     /// walls took from the fluid. With dynamic walls it is their elastic energy
     /// (a state, so this stays unused); extrapolated walls hold none, and what
@@ -133,10 +137,15 @@ pub struct EnergyBudget {
     pub density_diffusion: f64,
     /// Energy of the fluid that left through the domain box or a sink.
     pub removed: f64,
+    /// Minus the elastic energy added by raising c_s to follow the flow
+    /// (zero for a fixed c_s): the raise does no work on the particles.
+    #[serde(default)]
+    pub sound_speed_raise: f64,
 }
 
 impl EnergyBudget {
-    /// Kinetic + potential + elastic + dissipated + diffusion + removed.
+    /// Kinetic + potential + elastic + dissipated + diffusion + removed +
+    /// sound-speed raise.
     pub fn total(&self) -> f64 {
         self.kinetic
             + self.potential
@@ -145,6 +154,7 @@ impl EnergyBudget {
             + self.dissipated
             + self.density_diffusion
             + self.removed
+            + self.sound_speed_raise
     }
 }
 
@@ -379,12 +389,16 @@ impl Simulation {
     /// Advances one step, no further than `t_end`.
     pub fn step(&mut self, t_end: f64) -> Result<StepReport, SphError> {
         self.boundary_undo.clear();
+        let t = Instant::now();
+        let v_max = self.max_speed();
+        self.follow_flow(v_max);
+        self.times.diagnostics += t.elapsed();
         let backup = StepBackup {
             fluid: self.fluid.clone(),
             totals: self.totals,
         };
         let t = Instant::now();
-        let (mut dt, mut limiter) = self.time_step();
+        let (mut dt, mut limiter) = self.time_step(v_max);
         if self.totals.time + dt >= t_end {
             dt = (t_end - self.totals.time).max(0.0);
             limiter = Limiter::EndOfRun;
@@ -470,9 +484,50 @@ impl Simulation {
         })
     }
 
-    fn time_step(&self) -> (f64, Limiter) {
+    /// Raises c_s when the rule says the flow has outrun it (eq. 6 with V the
+    /// largest speed so far). The raise changes no particle, only the
+    /// equation of state: the elastic energy it adds is booked in the ledger.
+    /// Before the step's backup, so that a failed step keeps it.
+    fn follow_flow(&mut self, v_max: f64) {
+        let old = self.params.eos;
+        let Some(c) = self.params.sound_speed_rule.raised(old.sound_speed, v_max) else {
+            return;
+        };
+        let elastic_before = self.elastic_energy_state();
+        self.params.eos = Tait::new(old.rho0, c, old.gamma);
+        // e(rho) is proportional to P0 for a given rho / rho0.
+        let added = (self.params.eos.p0 / old.p0 - 1.0) * elastic_before;
+        self.totals.energy.sound_speed_raise -= added;
+        tracing::debug!(
+            time = self.totals.time,
+            v_max,
+            c_s_before = old.sound_speed,
+            c_s = c,
+            "raised the speed of sound to follow the flow"
+        );
+    }
+
+    /// The elastic energy that is a function of the state: the fluid's, and
+    /// the dynamic walls' (other walls' density is not a state) [J].
+    fn elastic_energy_state(&self) -> f64 {
+        let (fluid, boundary) = self.elastic_energies();
+        match self.params.boundary {
+            BoundaryModel::Dynamic => fluid + boundary,
+            BoundaryModel::Extrapolated | BoundaryModel::ModifiedDynamic => fluid,
+        }
+    }
+
+    /// sum m e(rho) of the fluid and of the boundary particles [J].
+    fn elastic_energies(&self) -> (f64, f64) {
+        let (f, b, eos) = (&self.fluid, &self.boundary, &self.params.eos);
+        let elastic = |m: &[f64], rho: &[f64]| {
+            sum_by(m.len(), |i| m[i] * elastic_energy_per_mass(eos, rho[i]))
+        };
+        (elastic(&f.mass, &f.rho), elastic(&b.mass, &b.rho))
+    }
+
+    fn time_step(&self, v_max: f64) -> (f64, Limiter) {
         let n = self.fluid.len();
-        let v_max = max_by(n, |i| self.fluid.vel[i].norm());
         let a_max = max_by(n, |i| self.rates.acc[i].norm());
         let p = &self.params;
         stable_dt(
@@ -896,10 +951,8 @@ impl Simulation {
     /// boundary density clamp at rho0 (which drops the walls' elastic energy
     /// below rho0), and rounding.
     pub fn energy_budget(&self) -> EnergyBudget {
-        let (f, b, p) = (&self.fluid, &self.boundary, &self.params);
-        let elastic = |m: &[f64], rho: &[f64]| {
-            sum_by(m.len(), |i| m[i] * elastic_energy_per_mass(&p.eos, rho[i]))
-        };
+        let p = &self.params;
+        let (elastic_fluid, elastic_boundary) = self.elastic_energies();
         let mu = p.effective_viscosity();
         let artificial_share = if mu > 0.0 {
             1.0 - p.viscosity / mu
@@ -909,9 +962,9 @@ impl Simulation {
         EnergyBudget {
             kinetic: self.kinetic_energy(),
             potential: self.potential_energy(),
-            elastic_fluid: elastic(&f.mass, &f.rho),
+            elastic_fluid,
             elastic_boundary: match p.boundary {
-                BoundaryModel::Dynamic => elastic(&b.mass, &b.rho),
+                BoundaryModel::Dynamic => elastic_boundary,
                 BoundaryModel::Extrapolated | BoundaryModel::ModifiedDynamic => {
                     self.totals.energy.wall_intake
                 }
@@ -920,6 +973,7 @@ impl Simulation {
             dissipated_artificial: self.totals.energy.dissipated * artificial_share,
             density_diffusion: self.totals.energy.diffusion,
             removed: self.totals.energy.removed,
+            sound_speed_raise: self.totals.energy.sound_speed_raise,
         }
     }
     /// Largest fluid speed [m/s].
@@ -1127,6 +1181,52 @@ mod tests {
                 "{model:?}: drift {drift:e}: {start:?} -> {end:?}"
             );
         }
+    }
+
+    /// c_s that follows the flow (eq. 6 with V the largest speed so far):
+    /// starting from a c_s that is slow for the collapse, it is raised a few
+    /// times and never lowered, every step starts with c_s at least ten times
+    /// the largest speed, the budget closes as tightly as with a fixed c_s
+    /// once the raises' elastic energy is booked (and not without it), and a
+    /// state saved and restored keeps the raised c_s.
+    #[test]
+    fn a_sound_speed_that_follows_the_flow_stays_ten_times_ahead() {
+        let slow = Tait::new(1000.0, 8.0, 7);
+        let mut sim = collapsing_block(SchemeParams {
+            eos: slow,
+            sound_speed_rule: crate::SoundSpeedRule::SEED_FOLLOW_FLOW,
+            ..test_params(BLOCK_DX)
+        });
+        let start = sim.energy_budget();
+        let (mut raises, mut c_last) = (0, slow.sound_speed);
+        while sim.time() < 0.2 {
+            let v = sim.max_speed();
+            sim.step(0.2).unwrap();
+            let c = sim.params().eos.sound_speed;
+            assert!(c >= 10.0 * v, "c_s {c} for |v|max {v}");
+            assert!(c >= c_last);
+            raises += usize::from(c > c_last);
+            c_last = c;
+        }
+        assert!((2..50).contains(&raises), "{raises} raises");
+        let end = sim.energy_budget();
+        let mgh = sim.mass_initial() * 9.81 * 0.3;
+        assert!(end.kinetic > 1e-3 * mgh);
+        let drift = (end.total() - start.total()) / mgh;
+        let unbooked = drift - end.sound_speed_raise / mgh;
+        assert!(drift.abs() < 1e-3, "drift {drift:e}: {end:?}");
+        assert!(
+            unbooked.abs() > 2.0 * drift.abs(),
+            "the raises' energy matters: {unbooked:e} against {drift:e}"
+        );
+
+        let mut again = collapsing_block(SchemeParams {
+            eos: slow,
+            sound_speed_rule: crate::SoundSpeedRule::SEED_FOLLOW_FLOW,
+            ..test_params(BLOCK_DX)
+        });
+        again.restore(sim.state()).unwrap();
+        assert_eq!(again.params().eos, sim.params().eos);
     }
 
     /// A falling block passes into a sink: its mass is counted there, not lost.

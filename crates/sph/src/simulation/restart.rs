@@ -5,6 +5,7 @@
 //! neighbour grid rebuilt for it is the one the run had.
 
 use super::{Simulation, Totals};
+use crate::equation_of_state::Tait;
 use crate::error::SphError;
 use crate::particles::{FluidParticles, Vec3};
 use serde::{Deserialize, Serialize};
@@ -27,6 +28,10 @@ pub struct SimulationState<'a> {
     mass_initial: f64,
     interactions: u64,
     active_boundary_steps: u64,
+    /// c_s now, which a run whose c_s follows the flow has raised since its
+    /// case set it (`None` from checkpoints written before this existed).
+    #[serde(default)]
+    sound_speed: Option<f64>,
 }
 
 impl SimulationState<'_> {
@@ -70,6 +75,7 @@ impl Simulation {
             mass_initial: self.mass_initial,
             interactions: self.interactions,
             active_boundary_steps: self.active_boundary_steps,
+            sound_speed: Some(self.params.eos.sound_speed),
         }
     }
 
@@ -103,6 +109,15 @@ impl Simulation {
         {
             return refuse("the rated boundary is out of range".into());
         }
+        let case_c = self.params.eos.sound_speed;
+        if let Some(c) = state
+            .sound_speed
+            .filter(|c| !(c.is_finite() && *c >= case_c))
+        {
+            return refuse(format!(
+                "its speed of sound {c} m/s is below the case's {case_c} m/s"
+            ));
+        }
         self.fluid = state.fluid.into_owned();
         self.boundary.rho = state.boundary_rho.into_owned();
         self.rates.acc = state.acc.into_owned();
@@ -115,6 +130,10 @@ impl Simulation {
         self.mass_initial = state.mass_initial;
         self.interactions = state.interactions;
         self.active_boundary_steps = state.active_boundary_steps;
+        if let Some(c) = state.sound_speed {
+            let eos = self.params.eos;
+            self.params.eos = Tait::new(eos.rho0, c, eos.gamma);
+        }
         self.failed = None;
         // The fluid was saved in cell order for its positions: this re-sort
         // is the identity and only rebuilds the grid (and the active boundary).
