@@ -272,7 +272,9 @@ pub struct Terrain {
     /// Boundary particle spacing \[m\]. Default: `spacing_m`.
     #[serde(default)]
     pub boundary_spacing_m: Option<f64>,
-    /// Terrain thickness in boundary spacings. Default: ceil(2h / dx).
+    /// Terrain thickness in boundary spacings. Default: the layers within
+    /// the support of fluid resting one spacing above the outer one,
+    /// ceil(2h / dx) - 1.
     #[serde(default)]
     pub boundary_layers: Option<usize>,
     /// What the edge of valid data is. Default `wall(20.0)`.
@@ -401,7 +403,8 @@ pub struct Tank {
     pub interior_min: Triple,
     /// Opposite interior corner; its z is the height of the wall tops \[m\].
     pub interior_max: Triple,
-    /// Wall layers; default: enough for the kernel support, ceil(2h / dx).
+    /// Wall layers; default: the layers within the support of fluid resting
+    /// one spacing above the outer one, ceil(2h / dx) - 1.
     #[serde(default)]
     pub boundary_layers: Option<usize>,
     /// Blocks of water at rest (hydrostatic). Each is filled with the lattice

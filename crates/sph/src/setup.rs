@@ -216,15 +216,45 @@ pub fn hydrostatic_density(eos: &Tait, g: f64, depth: f64) -> f64 {
     eos.density(eos.rho0 * g * depth.max(0.0))
 }
 
-/// Boundary layers the kernel needs: enough that a fluid particle touching the
-/// wall sees a full support of boundary particles.
+/// Boundary layers the kernel needs: every layer within the support of a
+/// fluid particle resting one spacing above the wall's outer layer, which is
+/// where the scenes place the fluid (half a spacing off the wall's surface,
+/// whose outer layer is half a spacing inside) and where dynamic walls hold
+/// it. Layer k (0 the outer one) is (k + 1) dx from that particle, so the
+/// layers are those with (k + 1) dx < support: ceil(support / dx) - 1.
+///
+/// One more layer (ceil(support / dx), the default before 2026-12-17) is
+/// only reached by fluid pressed closer than support - (layers) dx to the
+/// wall, where its kernel weight is about 1e-3 of the nearest layer's; it
+/// cost a quarter of the active boundary and of the step on a terrain
+/// (README, Performance).
 pub fn layers_for_support(support: f64, dx: f64) -> usize {
-    (support / dx).ceil() as usize
+    // A support of exactly n spacings reaches layer n - 1 at its edge, where
+    // the kernel is zero, whichever way the division rounds.
+    ((support / dx - 1e-9).ceil() as usize)
+        .saturating_sub(1)
+        .max(1)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The layers closer than the support to fluid one spacing above the
+    /// outer layer: Wendland C2 at h/dx = 1.42 and the cubic spline at 1.3
+    /// need two (the third is 3 dx away), h/dx = 1.5 two (the third on the
+    /// support's edge, where the kernel is zero), h/dx = 2 three.
+    #[test]
+    fn the_walls_hold_the_layers_within_reach_of_resting_fluid() {
+        let dx = 0.05;
+        for (h_over_dx, layers) in [(1.42, 2), (1.3, 2), (1.5, 2), (2.0, 3), (0.5, 1)] {
+            let support = 2.0 * h_over_dx * dx;
+            assert_eq!(layers_for_support(support, dx), layers, "h/dx {h_over_dx}");
+            // Every layer it keeps is within the support, the next is not.
+            assert!(layers as f64 * dx < support || layers == 1);
+            assert!((layers + 1) as f64 * dx >= support * (1.0 - 1e-12));
+        }
+    }
 
     #[test]
     fn wall_particles_mirror_across_the_nearest_wall_surface() {

@@ -39,7 +39,7 @@ const BOX_OPTIONS: &[Opt] = &[
     ("mdbc", &["scheme.boundary=modified_dynamic"], false),
     ("free-slip", &["scheme.wall_viscosity_factor=0"], true),
     ("extrapolated", &["scheme.boundary=extrapolated"], true),
-    ("layers-2", &["scene.boundary_layers=2"], true),
+    ("layers-3", &["scene.boundary_layers=3"], true),
     ("seed", &["preset=seed"], true),
     ("cfl-0.4", &["time_step.acoustic=0.4"], true),
     ("layers-4", &["scene.boundary_layers=4"], true),
@@ -57,7 +57,7 @@ const RITTER_OPTIONS: &[Opt] = &[
     ("cfl-0.3", &["time_step.acoustic=0.3"], false),
     ("mdbc", &["scheme.boundary=modified_dynamic"], false),
     ("extrapolated", &["scheme.boundary=extrapolated"], true),
-    ("layers-2", &["scene.boundary_layers=2"], true),
+    ("layers-3", &["scene.boundary_layers=3"], true),
     ("cfl-0.4", &["time_step.acoustic=0.4"], true),
     ("layers-4", &["scene.boundary_layers=4"], true),
     ("h-1.5", &["scheme.h_over_dx=1.5"], true),
@@ -410,7 +410,7 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
         if ctx.quick { "" } else { "; `seed`: the seed scheme exactly, also without artificial viscosity" },
         if ctx.quick { "" } else { ", `cfl-0.4`" },
         if ctx.quick { "" } else { "; `extrapolated`: wall pressure extrapolated from the fluid, Adami et al. 2012" },
-        if ctx.quick { "" } else { "; `layers-2`, `layers-4`: the number of wall layers instead of the default ceil(2h/dx) = 3" },
+        if ctx.quick { "" } else { "; `layers-3`, `layers-4`: the number of wall layers instead of the default ceil(2h/dx) - 1 = 2, the layers within the support of fluid resting one spacing above the outer one" },
         if ctx.quick { "" } else { ", h/dx (`h-1.5` instead of 1.42; Wendland C2 no longer holds the start lattice there) and, for the box and SPHERIC, the walls' friction (`free-slip`: wall viscosity factor 0 instead of 1; Ritter has no viscosity to remove)" },
     ));
 
@@ -641,10 +641,10 @@ fn shipped_note(rows_box: &[Row], rows_rt: &[Row]) -> String {
             .collect()
     };
     let mut found = Vec::new();
-    let layers = pairs("layers-2");
+    let layers = pairs("layers-3");
     if !layers.is_empty() && layers.iter().all(|(r, b)| same_result(r, b)) {
         found.push(format!(
-            "2 wall layers give the same result as 3 to 6 digits in both cases (CPU {}): at h/dx = 1.42 the third layer, 3 dx from a fluid particle resting dx/2 above the wall, lies outside the 2h = 2.84 dx support and matters only to a particle within 0.34 dx of the wall; the default ceil(2h/dx) keeps it as a margin (and follows h/dx when that is raised)",
+            "3 wall layers (the default before 2026-12-17) give the same result as the default 2 to 6 digits in both cases (CPU {}): at h/dx = 1.42 the third layer, 3 dx from a fluid particle resting dx/2 above the wall, lies outside the 2h = 2.84 dx support and matters only to a particle within 0.34 dx of the wall",
             layers
                 .iter()
                 .map(|(r, b)| format!("{:+.0} %", (r.cpu_s / b.cpu_s - 1.0) * 100.0))
@@ -700,7 +700,7 @@ fn shipped_note(rows_box: &[Row], rows_rt: &[Row]) -> String {
     found.extend(describe("mdbc", "mDBC walls"));
     found.extend(describe("no-diffusion", "without density diffusion"));
     format!(
-        "### What the shipped cases use\n\nThe box and Ritter cases (and `cases/spheric-test2.ron` at dx = 0.04 m, validated at 0.05 m quick and 0.025 m full) use the `delta` preset: the Wendland C2 kernel at h/dx = 1.42, density diffusion delta = 0.1 (Fourtakas et al. 2019), acoustic time-step factor 0.2, dynamic boundary particles with ceil(2h/dx) = 3 layers; the box also has artificial viscosity alpha = 0.01, Ritter none (its flow is meant to be frictionless). The box runs at dx = 0.05 m, Ritter at 0.02 m (quick) and 0.01 m (full). Why: with density diffusion on, the kernel must hold the simple cubic start lattice under pressure, which the seed's cubic spline does at no h/dx and Wendland C2 does for h/dx 1.39-1.46 (`dambreak_sph::lattice_stability`; with the cubic spline the hydrostatic tank's kinetic energy grows without bound, see the stability case), so the kernel is not chosen by this sweep's errors; density diffusion keeps the thinning Ritter flow inside the density band (without it the seed scheme stops at t = 0.9 s, `cases/ritter.ron`); the spacings are what the quick validation can afford. In this sweep: box {}; Ritter {}.\n\nFindings: {}.\n\n",
+        "### What the shipped cases use\n\nThe box and Ritter cases (and `cases/spheric-test2.ron` at dx = 0.04 m, validated at 0.05 m quick and 0.025 m full) use the `delta` preset: the Wendland C2 kernel at h/dx = 1.42, density diffusion delta = 0.1 (Fourtakas et al. 2019), acoustic time-step factor 0.2, dynamic boundary particles with ceil(2h/dx) - 1 = 2 layers (those within the support of fluid resting one spacing above the outer one); the box also has artificial viscosity alpha = 0.01, Ritter none (its flow is meant to be frictionless). The box runs at dx = 0.05 m, Ritter at 0.02 m (quick) and 0.01 m (full). Why: with density diffusion on, the kernel must hold the simple cubic start lattice under pressure, which the seed's cubic spline does at no h/dx and Wendland C2 does for h/dx 1.39-1.46 (`dambreak_sph::lattice_stability`; with the cubic spline the hydrostatic tank's kinetic energy grows without bound, see the stability case), so the kernel is not chosen by this sweep's errors; density diffusion keeps the thinning Ritter flow inside the density band (without it the seed scheme stops at t = 0.9 s, `cases/ritter.ron`); the spacings are what the quick validation can afford. In this sweep: box {}; Ritter {}.\n\nFindings: {}.\n\n",
         verdict(rows_box),
         verdict(rows_rt),
         found.join("; ")
