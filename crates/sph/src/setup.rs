@@ -224,10 +224,10 @@ pub fn hydrostatic_density(eos: &Tait, g: f64, depth: f64) -> f64 {
 /// layers are those with (k + 1) dx < support: ceil(support / dx) - 1.
 ///
 /// One more layer (ceil(support / dx), the default before 2026-12-17) is
-/// only reached by fluid pressed closer than support - (layers) dx to the
-/// wall, where its kernel weight is about 1e-3 of the nearest layer's; it
-/// cost a quarter of the active boundary and of the step on a terrain
-/// (README, Performance).
+/// only reached by fluid pressed closer than support - layers dx to the
+/// outer layer (0.84 dx at h/dx = 1.42), where its kernel weight is about
+/// 1e-3 of the nearest layer's; on a terrain it was a quarter of the active
+/// boundary and 5-20 % of the step (README, Performance).
 pub fn layers_for_support(support: f64, dx: f64) -> usize {
     // A support of exactly n spacings reaches layer n - 1 at its edge, where
     // the kernel is zero, whichever way the division rounds.
