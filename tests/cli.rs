@@ -123,6 +123,12 @@ fn out_of_range_values_name_the_field_and_the_range() {
         err.contains("scheme.tensile_correction = 2") && err.contains("[0, 1]"),
         "{err}"
     );
+    let (code, err) = run_into(&case, &out, &["--set", "scheme.free_surface_floor=1.5"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("scheme.free_surface_floor = 1.5") && err.contains("[0, 1]"),
+        "{err}"
+    );
     let (code, err) = stderr_of(&["run", case.to_str().unwrap(), "--set", "output.nope=1"]);
     assert_eq!(code, 2);
     assert!(err.contains("nope"), "{err}");

@@ -98,12 +98,19 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
     Ok(all)
 }
 
-/// The box dam break at dx = 0.1 m to t = 0.6 s with the acoustic factor swept upwards.
+/// The box dam break at dx = 0.1 m to t = 0.6 s with the acoustic factor
+/// swept upwards. A factor is stable when the run passes its health checks
+/// (no NaN, densities in the band, dt not collapsed) *and* its energy
+/// budget drifts no more than the violent impact's line: a scheme that
+/// keeps every density in the band (the free-surface floor keeps the
+/// surface at rho0 or above) can still gain energy without bound (+125 %
+/// of m g H at factor 1 with the floor, while the band held).
 fn cfl_sweep(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<Row, String> {
     let case = root().join("cases/dambreak-box.ron");
     let mut largest = 0.0;
     let mut seen = Vec::new();
-    for f in [0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.2, 1.5] {
+    // Up to 1, the largest factor a case accepts.
+    for f in [0.2, 0.3, 0.4, 0.6, 0.8, 1.0] {
         let out = out_dir.join(format!("cfl-{f}"));
         let set = format!("time_step.acoustic={f}");
         let o = run(
@@ -123,8 +130,17 @@ fn cfl_sweep(bin: &Path, out_dir: &Path, balances: &mut Vec<f64>) -> Result<Row,
                 "output.boundary=false",
             ],
         )?;
-        seen.push(format!("{f}: {}", if o.ok { "stable" } else { "unstable" }));
-        if !o.ok {
+        let drift = o.f("energy_budget_drift");
+        let verdict = if !o.ok {
+            "unstable".to_string()
+        } else if drift.is_nan() || drift.abs() > BUDGET_DRIFT_VIOLENT {
+            format!("energy drift {drift:.1e}")
+        } else {
+            "stable".to_string()
+        };
+        let stable = verdict == "stable";
+        seen.push(format!("{f}: {verdict}"));
+        if !stable {
             break;
         }
         balances.push(o.f("mass_balance_relative_error"));

@@ -136,6 +136,8 @@ pub fn scheme_params(
             epsilon: case.scheme.tensile_correction,
             spacing: dx,
         }),
+        free_surface_floor: (case.scheme.free_surface_floor > 0.0)
+            .then_some(case.scheme.free_surface_floor),
     }
 }
 

@@ -240,6 +240,13 @@ pub struct Scheme {
     /// are pushed apart instead of clumping (a thin sheet of water at rest
     /// just below rho0 otherwise pulls itself into clusters of particles).
     pub tensile_correction: f64,
+    /// The free surface carries no tension: beta, 0 (the default) for off.
+    /// A fluid particle whose kernel sum of volumes (fluid and walls) is
+    /// below beta of a full support's is at the free surface, and its
+    /// density is raised to rho0 when it falls below (MPS's number-density
+    /// test, Koshizuka & Oka 1996: beta = 0.97). Against the clumping of
+    /// floods one or two particles deep.
+    pub free_surface_floor: f64,
 }
 
 impl Default for Scheme {
@@ -255,6 +262,7 @@ impl Default for Scheme {
             density_band: (0.8, 1.25),
             boundary: dambreak_sph::BoundaryModel::Dynamic,
             tensile_correction: 0.0,
+            free_surface_floor: 0.0,
         }
     }
 }
@@ -774,6 +782,13 @@ impl Case {
                 "scheme.tensile_correction",
                 s.tensile_correction.to_string(),
                 "a number in [0, 1] (0: off, 0.2: Monaghan's)",
+            );
+        }
+        if !(s.free_surface_floor.is_finite() && (0.0..=1.0).contains(&s.free_surface_floor)) {
+            return bad(
+                "scheme.free_surface_floor",
+                s.free_surface_floor.to_string(),
+                "a number in [0, 1] (0: off, 0.97: MPS's free-surface test)",
             );
         }
         let (lo, hi) = s.density_band;

@@ -48,6 +48,7 @@ fn params(dx: f64, eos: Tait) -> SchemeParams {
         time_step: TimeStepFactors::default(),
         density_band: (0.8, 1.25),
         tensile_correction: None,
+        free_surface_floor: None,
     }
 }
 
@@ -140,6 +141,7 @@ fn force_loop(c: &mut Criterion) {
                 acc: &mut acc,
                 sums: &mut sums,
                 drho_boundary: &mut drho_boundary,
+                volume_sums: None,
             };
             fluid_rates(&sets, Some(&diffusion), &terms, out).interactions
         };

@@ -69,6 +69,10 @@ pub struct FluidRatesOut<'a> {
     /// neighbours): those of the active boundary must be zero on entry and
     /// are summed here; the others have no fluid neighbour and stay zero.
     pub drho_boundary: &'a mut [f64],
+    /// If given, each fluid particle's kernel sum of volumes over the fluid
+    /// (itself included) and the walls, sum_b (m_b / rho_b) W_ab, at the
+    /// predicted state (the free-surface test, [`crate::free_surface`]).
+    pub volume_sums: Option<&'a mut [f64]>,
 }
 
 /// What the pass found besides the rates.
@@ -91,15 +95,19 @@ pub fn fluid_rates<K: SmoothingKernel>(
     terms: &MomentumTerms,
     out: FluidRatesOut<'_>,
 ) -> FluidRatesReport {
-    // Dispatched once per pass, so that the pair loop has no branch on it.
-    match diffusion {
-        Some(d) => fluid_rates_with(sets, Some(d), terms, out),
-        None => fluid_rates_with(sets, None, terms, out),
+    // Dispatched once per pass, so that the pair loop has no branch on them.
+    match (diffusion, out.volume_sums.is_some()) {
+        (Some(d), false) => fluid_rates_with::<K, false>(sets, Some(d), terms, out),
+        (None, false) => fluid_rates_with::<K, false>(sets, None, terms, out),
+        (Some(d), true) => fluid_rates_with::<K, true>(sets, Some(d), terms, out),
+        (None, true) => fluid_rates_with::<K, true>(sets, None, terms, out),
     }
 }
 
+/// `VOLUME`: whether the pass also sums each particle's kernel sum of
+/// volumes (`FluidRatesOut::volume_sums`).
 #[inline(always)]
-fn fluid_rates_with<K: SmoothingKernel>(
+fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
     sets: &PairSets<'_, K>,
     diffusion: Option<&DensityDiffusion>,
     terms: &MomentumTerms,
@@ -110,28 +118,53 @@ fn fluid_rates_with<K: SmoothingKernel>(
         acc,
         sums,
         drho_boundary,
+        volume_sums,
     } = out;
     sums.clear();
     sums.resize(drho.len(), F64x4::default());
+    let mut no_volumes: [f64; 0] = [];
+    let volume_sums = match volume_sums {
+        Some(v) => {
+            v.fill(0.0);
+            v
+        }
+        None => &mut no_volumes[..],
+    };
     let bands = plan_bands(sets.grid);
     let mut found = Vec::new();
     for phase in 0..PHASES {
         let fluid = windows(&bands, phase, |b| &b.fluid, sums);
         let walls = windows(&bands, phase, |b| &b.walls, drho_boundary);
+        let volumes = if VOLUME {
+            windows(&bands, phase, |b| &b.fluid, volume_sums)
+        } else {
+            Vec::new()
+        };
+        let mut volumes = volumes.into_iter();
         let of_phase = bands.iter().filter(|b| b.phase == phase);
         // Collected, then added in band order: the same sum whatever the
         // threads did.
         let of_phase: Vec<FluidRatesReport> = (of_phase.zip(fluid).zip(walls))
+            .map(|b| (b, volumes.next()))
             .collect::<Vec<_>>()
             .into_par_iter()
-            .map_init(Scratch::<2>::new, |scratch, ((band, fluid), walls)| {
-                let mut found = FluidRatesReport::default();
-                let mut sums = BandSums { fluid, walls };
-                for cell in band.cells.clone() {
-                    cell_pairs(sets, diffusion, terms, cell, scratch, &mut sums, &mut found);
-                }
-                found
-            })
+            .map_init(
+                Scratch::<2>::new,
+                |scratch, (((band, fluid), walls), volume)| {
+                    let mut found = FluidRatesReport::default();
+                    let mut sums = BandSums {
+                        fluid,
+                        walls,
+                        volume,
+                    };
+                    for cell in band.cells.clone() {
+                        cell_pairs::<K, VOLUME>(
+                            sets, diffusion, terms, cell, scratch, &mut sums, &mut found,
+                        );
+                    }
+                    found
+                },
+            )
             .collect();
         found.extend(of_phase);
     }
@@ -303,7 +336,7 @@ impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
 /// into `window`; their interactions (a fluid pair counts for both
 /// particles) and power into `found`.
 #[inline(always)]
-fn cell_pairs<K: SmoothingKernel>(
+fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
     sets: &PairSets<'_, K>,
     diffusion: Option<&DensityDiffusion>,
     terms: &MomentumTerms,
@@ -346,31 +379,35 @@ fn cell_pairs<K: SmoothingKernel>(
         let mut lanes = RateLanes::default();
         // The artificial stress is chosen once per particle, not per pair:
         // without it the pair loop is compiled without its code.
+        let (out, volume) = (&mut sums.fluid, &mut sums.volume);
+        macro_rules! fluid_batches {
+            ($tension:literal) => {
+                for_each_batch(me.pos, fluid, n + 1, s2, batch, |batch, len| {
+                    let sums = (&mut *out, &mut *volume);
+                    me.fluid_pairs::<$tension, VOLUME>(
+                        batch, len, fluid, f, diffusion, &mut lanes, sums,
+                    )
+                })
+            };
+        }
         found.interactions += 2 * if me.terms.tension.is_some() {
-            for_each_batch(me.pos, fluid, n + 1, s2, batch, |batch, len| {
-                me.fluid_pairs::<true>(batch, len, fluid, f, diffusion, &mut lanes, &mut sums.fluid)
-            })
+            fluid_batches!(true)
         } else {
-            for_each_batch(me.pos, fluid, n + 1, s2, batch, |batch, len| {
-                me.fluid_pairs::<false>(
-                    batch,
-                    len,
-                    fluid,
-                    f,
-                    diffusion,
-                    &mut lanes,
-                    &mut sums.fluid,
-                )
-            })
+            fluid_batches!(false)
         };
         found.interactions += for_each_batch(me.pos, walls, 0, s2, batch, |batch, len| {
-            me.wall_pairs(batch, len, walls, b, &mut lanes, &mut sums.walls)
+            me.wall_pairs::<VOLUME>(batch, len, walls, b, &mut lanes, &mut sums.walls)
         });
         let acc = &lanes.acc;
         sums.fluid.add(
             a,
             F64x4([lanes.drho.sum(), acc.x.sum(), acc.y.sum(), acc.z.sum()]),
         );
+        if let (true, Some(volume)) = (VOLUME, &mut sums.volume) {
+            // The particle's own W(0).
+            let own = me.mass / me.state.rho * k.w(0.0);
+            volume.add(a, lanes.volume.sum() + own);
+        }
         let power = &mut found.power;
         power.pressure -= me.mass * lanes.power.pressure.sum();
         power.viscous += me.mass * lanes.power.viscous.sum();
@@ -400,6 +437,8 @@ struct RateLanes {
     drho: F64x4,
     acc: Vector3<F64x4>,
     power: ForcePower<F64x4>,
+    /// sum_b V_b W_ab (only when the pass is asked for it).
+    volume: F64x4,
 }
 
 impl Default for RateLanes {
@@ -408,6 +447,7 @@ impl Default for RateLanes {
             drho: F64x4::default(),
             acc: Vector3::zeros(),
             power: ForcePower::default(),
+            volume: F64x4::default(),
         }
     }
 }
@@ -437,7 +477,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
     /// into `window`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn fluid_pairs<const TENSION: bool>(
+    fn fluid_pairs<const TENSION: bool, const VOLUME: bool>(
         &self,
         batch: &NeighbourBatch,
         len: usize,
@@ -445,7 +485,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         f: &SetView<'_>,
         diffusion: Option<&DensityDiffusion>,
         lanes: &mut RateLanes,
-        window: &mut Window<'_, F64x4, 2>,
+        (window, volume): (&mut Window<'_, F64x4, 2>, &mut Option<Window<'_, f64, 2>>),
     ) {
         let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
@@ -488,6 +528,14 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             for l in 0..g.valid {
                 window.add(j[l], shares[l]);
             }
+            if let (true, Some(volume)) = (VOLUME, volume.as_mut()) {
+                let w = self.kernel.w_lanes(r);
+                lanes.volume += other.mass / other.rho * w;
+                let share_b = mass_a / a.rho * w;
+                for (&j, &share) in j.iter().zip(&share_b.0).take(g.valid) {
+                    volume.add(j, share);
+                }
+            }
         });
     }
 
@@ -497,7 +545,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
     /// (eq. 3 for the wall: m_a v_wa . grad_w W_wa, the same product) into
     /// `window`.
     #[inline(always)]
-    fn wall_pairs(
+    fn wall_pairs<const VOLUME: bool>(
         &self,
         batch: &NeighbourBatch,
         len: usize,
@@ -511,7 +559,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         let mass_a = F64x4::splat(self.mass);
         batch.for_each_group(len, candidates, w, &pa, |w, g| {
             let (rab, r2, j) = (g.rab, g.r2, g.j);
-            let grad = self.kernel.grad_factor(r2.sqrt());
+            let r = r2.sqrt();
+            let grad = self.kernel.grad_factor(r);
             let wall = Neighbour {
                 mass: lanes_of(w.mass, j) * g.present,
                 rho: lanes_of(w.rho, j),
@@ -525,6 +574,9 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             for (&j, &rate) in j.iter().zip(&drho_wall.0).take(g.valid) {
                 window.add(j, rate);
             }
+            if VOLUME {
+                lanes.volume += wall.mass / wall.rho * self.kernel.w_lanes(r);
+            }
         });
     }
 }
@@ -533,6 +585,8 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
 struct BandSums<'a> {
     fluid: Window<'a, F64x4, 2>,
     walls: Window<'a, f64, 3>,
+    /// The kernel sums of volumes, when the pass is asked for them.
+    volume: Option<Window<'a, f64, 2>>,
 }
 
 #[cfg(test)]
@@ -692,6 +746,53 @@ mod tests {
         assert_eq!(rated, all, "a rate off the active boundary");
     }
 
+    /// Asked for the kernel sums of volumes, the pass gives those of the
+    /// plain sum over each particle's whole block
+    /// ([`crate::free_surface::kernel_volume_sums`]), to rounding, and
+    /// the same rates bit for bit.
+    fn compare_volume_sums<K: SmoothingKernel>(
+        sets: &PairSets<'_, K>,
+        diffusion: Option<&DensityDiffusion>,
+        terms: &MomentumTerms,
+        (drho, acc): (&[f64], &[Vec3]),
+    ) {
+        let (f, b) = (&sets.fluid, &sets.boundary);
+        let n = f.pos.len();
+        let mut volumes = vec![f64::NAN; n];
+        let (mut drho2, mut acc2) = (vec![0.0; n], vec![Vec3::zeros(); n]);
+        let mut drho_boundary = vec![0.0; b.pos.len()];
+        let out = FluidRatesOut {
+            drho: &mut drho2,
+            acc: &mut acc2,
+            sums: &mut Vec::new(),
+            drho_boundary: &mut drho_boundary,
+            volume_sums: Some(&mut volumes),
+        };
+        fluid_rates(sets, diffusion, terms, out);
+        assert_eq!(drho, &drho2[..]);
+        assert_eq!(acc, &acc2[..]);
+        let volume: Vec<f64> = (0..n).map(|i| f.mass[i] / f.rho[i]).collect();
+        let plain = crate::free_surface::kernel_volume_sums(
+            &sets.kernel,
+            sets.grid,
+            f.pos,
+            &volume,
+            b.pos,
+            |w| b.mass[w] / b.rho[w],
+        );
+        let (mut inner, mut outer) = (0, 0);
+        for (i, (s, p)) in volumes.iter().zip(&plain).enumerate() {
+            assert!((s - p).abs() < 1e-13, "particle {i}: {s} against {p}");
+            if *p > 0.9 {
+                inner += 1;
+            } else {
+                outer += 1;
+            }
+        }
+        // Both kinds are there.
+        assert!(inner > 0 && outer > 0, "{inner} / {outer}");
+    }
+
     fn compare<K: SmoothingKernel>(
         sets: &PairSets<'_, K>,
         diffusion: Option<&DensityDiffusion>,
@@ -705,9 +806,11 @@ mod tests {
             acc: &mut acc,
             sums: &mut Vec::new(),
             drho_boundary: &mut drho_boundary,
+            volume_sums: None,
         };
         let found = fluid_rates(sets, diffusion, terms, out);
         compare_wall_rates(sets, &drho_boundary);
+        compare_volume_sums(sets, diffusion, terms, (&drho, &acc));
         // The power's sum and its scale.
         let (mut power, mut power_scale) = ([0.0; 2], [0.0; 2]);
         let (f, b, k, s2) = (&sets.fluid, &sets.boundary, &sets.kernel, sets.support2());

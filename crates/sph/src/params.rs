@@ -67,6 +67,12 @@ pub struct SchemeParams {
     /// or None (the default: the seed's eq. 4 as it is).
     #[serde(default)]
     pub tensile_correction: Option<TensileCorrection>,
+    /// beta of the free-surface density floor ([`crate::free_surface`]): a
+    /// fluid particle whose kernel sum of volumes is below beta has its
+    /// density raised to rho0 if it is below, so the free surface carries
+    /// no tension. None (the default): eq. (3) as it is.
+    #[serde(default)]
+    pub free_surface_floor: Option<f64>,
 }
 
 /// Monaghan's artificial stress (J. Comput. Phys. 159 (2000) 290-311): a
@@ -105,6 +111,7 @@ impl SchemeParams {
             time_step: TimeStepFactors::default(),
             density_band: (0.8, 1.25),
             tensile_correction: None,
+            free_surface_floor: None,
         }
     }
 
@@ -175,6 +182,13 @@ impl SchemeParams {
                     "tensile correction spacing = {}, expected 0 < dx < 2h = {}",
                     t.spacing,
                     2.0 * self.h
+                ));
+            }
+        }
+        if let Some(beta) = self.free_surface_floor {
+            if !(beta.is_finite() && beta > 0.0 && beta <= 1.0) {
+                return Err(format!(
+                    "free-surface floor beta = {beta}, expected 0 < beta <= 1 (0.97 is MPS's)"
                 ));
             }
         }

@@ -27,6 +27,7 @@ use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
 use crate::fluid_rates::{FluidRatesOut, fluid_rates};
+use crate::free_surface::floor_surface_density;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms, Tension};
@@ -102,6 +103,10 @@ struct EnergyLedger {
     /// stiffens under the same densities; see [`crate::SoundSpeedRule`]).
     #[serde(default)]
     sound_speed_raise: f64,
+    /// The elastic energy the free-surface floor took away (see
+    /// [`crate::free_surface`]).
+    #[serde(default)]
+    free_surface_floor: f64,
     /// integral of sum_b m_b P_b/rho_b^2 (continuity rate of b) dt: the energy the
     /// walls took from the fluid. With dynamic walls it is their elastic energy
     /// (a state, so this stays unused); extrapolated walls hold none, and what
@@ -141,6 +146,10 @@ pub struct EnergyBudget {
     /// (zero for a fixed c_s): the raise does no work on the particles.
     #[serde(default)]
     pub sound_speed_raise: f64,
+    /// The elastic energy that the free-surface density floor took from the
+    /// fluid (zero without it): raising a density to rho0 does no work.
+    #[serde(default)]
+    pub free_surface_floor: f64,
 }
 
 impl EnergyBudget {
@@ -155,6 +164,7 @@ impl EnergyBudget {
             + self.density_diffusion
             + self.removed
             + self.sound_speed_raise
+            + self.free_surface_floor
     }
 }
 
@@ -285,6 +295,12 @@ pub struct Simulation {
     force_power: ForcePower,
     /// The fluid pass's per-particle sums (kept so that a step allocates nothing).
     pair_sums: Vec<F64x4>,
+    /// Each fluid particle's kernel sum of volumes at the last evaluation,
+    /// for the free-surface floor (empty without it).
+    volume_sums: Vec<f64>,
+    /// Which fluid particles `clamp_surface_tension` found at the surface
+    /// at this step's predicted state (empty without the floor).
+    surface_clamped: Vec<bool>,
     /// (particle, density before) for every boundary density this step changed.
     boundary_undo: Vec<(u32, f64)>,
     totals: Totals,
@@ -360,6 +376,8 @@ impl Simulation {
             pred: Predicted::default(),
             force_power: ForcePower::default(),
             pair_sums: Vec::new(),
+            volume_sums: Vec::new(),
+            surface_clamped: Vec::new(),
             boundary_undo: Vec::new(),
             totals: Totals::default(),
             steps: 0,
@@ -445,6 +463,7 @@ impl Simulation {
         let t = Instant::now();
         self.integrate_energy(dt, power_before);
         self.half_kick(dt);
+        self.floor_free_surface();
         self.totals.time += dt;
         self.steps += 1;
         self.interactions += interactions;
@@ -468,6 +487,8 @@ impl Simulation {
             let n = self.fluid.len();
             self.rates.acc = vec![Vec3::zeros(); n];
             self.rates.drho = vec![0.0; n];
+            // The failed step's surface (the evaluation below finds it anew).
+            self.volume_sums.clear();
             self.neighbour_grid();
             self.predict(0.0);
             if self.params.boundary.sets_wall_density_from_fluid() {
@@ -482,6 +503,56 @@ impl Simulation {
             interactions,
             removed,
         })
+    }
+
+    /// The free-surface density floor ([`crate::free_surface`]), if the
+    /// scheme has it: at the step's new state, from the kernel sums of the
+    /// step's rate evaluation (at the new positions).
+    ///
+    /// The elastic energy it takes is booked only for particles that were
+    /// not at the surface in the step's evaluation: those that were had no
+    /// tension there (`clamp_surface_tension`), so no work was done on
+    /// their way below rho0 and there is nothing to book.
+    fn floor_free_surface(&mut self) {
+        let Some(beta) = self.params.free_surface_floor else {
+            return;
+        };
+        let (sums, clamped) = (&self.volume_sums, &self.surface_clamped);
+        let eos = self.params.eos;
+        let (rho, mass) = (&self.fluid.rho, &self.fluid.mass);
+        let taken = sum_by(rho.len(), |i| {
+            if sums[i] < beta && rho[i] < eos.rho0 && !clamped[i] {
+                mass[i] * elastic_energy_per_mass(&eos, rho[i])
+            } else {
+                0.0
+            }
+        });
+        let raised = floor_surface_density(&mut self.fluid.rho, sums, beta, eos.rho0);
+        self.totals.energy.free_surface_floor += taken;
+        tracing::trace!(raised, taken, "free-surface density floor");
+    }
+
+    /// With the free-surface floor: the particles at the surface in the
+    /// last evaluation (floored at its step's end) carry no tension at the
+    /// predicted state either, so that the floor and the pressure agree.
+    fn clamp_surface_tension(&mut self) {
+        let Some(beta) = self.params.free_surface_floor else {
+            return;
+        };
+        let n = self.fluid.len();
+        let rho0 = self.params.eos.rho0;
+        let sums = &self.volume_sums;
+        self.surface_clamped.clear();
+        // The first evaluation has no sums yet: none clamped.
+        self.surface_clamped
+            .extend((0..n).map(|i| sums.get(i).is_some_and(|&s| s < beta)));
+        let pred = &mut self.pred;
+        for (i, _) in self.surface_clamped.iter().enumerate().filter(|(_, c)| **c) {
+            if pred.rho[i] < rho0 {
+                pred.rho[i] = rho0;
+                pred.p_over_rho2[i] = 0.0;
+            }
+        }
     }
 
     /// Raises c_s when the rule says the flow has outrun it (eq. 6 with V the
@@ -619,6 +690,10 @@ impl Simulation {
             self.rates.acc.retain(|_| *k.next().unwrap());
             let mut k = keep.iter();
             self.rates.drho.retain(|_| *k.next().unwrap());
+            if !self.volume_sums.is_empty() {
+                let mut k = keep.iter();
+                self.volume_sums.retain(|_| *k.next().unwrap());
+            }
         }
         removed
     }
@@ -632,6 +707,9 @@ impl Simulation {
         self.fluid.permute(&order, vectors, scalars);
         gather(&mut self.rates.acc, &order, vectors);
         gather(&mut self.rates.drho, &order, scalars);
+        if !self.volume_sums.is_empty() {
+            gather(&mut self.volume_sums, &order, scalars);
+        }
         self.times.neighbour_grid += t.elapsed();
     }
 
@@ -662,6 +740,7 @@ impl Simulation {
                 *rho_pred = rho + drho * half;
                 *p_over_rho2 = eos.pressure(*rho_pred) / (*rho_pred * *rho_pred);
             });
+        self.clamp_surface_tension();
         if !self.params.boundary.integrates_wall_density() {
             // Set from the predicted fluid by the density-rate stage.
             return;
@@ -762,6 +841,10 @@ impl Simulation {
             acc: &mut rates.acc,
             sums: &mut self.pair_sums,
             drho_boundary: &mut rates.drho_boundary,
+            volume_sums: p.free_surface_floor.map(|_| {
+                self.volume_sums.resize(self.fluid.len(), 0.0);
+                &mut self.volume_sums[..]
+            }),
         };
         let found = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
         self.force_power = found.power;
@@ -978,6 +1061,7 @@ impl Simulation {
             density_diffusion: self.totals.energy.diffusion,
             removed: self.totals.energy.removed,
             sound_speed_raise: self.totals.energy.sound_speed_raise,
+            free_surface_floor: self.totals.energy.free_surface_floor,
         }
     }
     /// Largest fluid speed [m/s].
@@ -1193,6 +1277,54 @@ mod tests {
     /// the largest speed, the budget closes as tightly as with a fixed c_s
     /// once the raises' elastic energy is booked (and not without it), and a
     /// state saved and restored keeps the raised c_s.
+    /// With the free-surface floor, after every step no fluid particle at
+    /// the surface (kernel sum below beta) is in tension, while some inside
+    /// are; the floor takes elastic energy, and with it booked the budget
+    /// closes as well as without the floor (and worse unbooked).
+    #[test]
+    fn the_free_surface_floor_leaves_no_tension_at_the_surface_and_books_its_energy() {
+        let beta = 0.97;
+        let mut sim = collapsing_block(SchemeParams {
+            free_surface_floor: Some(beta),
+            ..test_params(BLOCK_DX)
+        });
+        let start = sim.energy_budget();
+        let rho0 = sim.params.eos.rho0;
+        let mut tension_inside = 0;
+        while sim.time() < 0.2 {
+            sim.step(0.2).unwrap();
+            let (rho, sums) = (&sim.fluid.rho, &sim.volume_sums);
+            assert_eq!(sums.len(), rho.len());
+            for (r, s) in rho.iter().zip(sums) {
+                assert!(*s >= beta || *r >= rho0, "sum {s}, rho {r}");
+                tension_inside += usize::from(*s >= beta && *r < rho0);
+            }
+        }
+        assert!(tension_inside > 0);
+        let end = sim.energy_budget();
+        let mgh = sim.mass_initial() * 9.81 * 0.3;
+        assert!(end.free_surface_floor > 1e-6 * mgh, "{end:?}");
+        let drift = (end.total() - start.total()) / mgh;
+        let unbooked = drift - end.free_surface_floor / mgh;
+        assert!(drift.abs() < 1e-3, "drift {drift:e}: {start:?} -> {end:?}");
+        assert!(
+            unbooked.abs() > drift.abs(),
+            "{unbooked:e} against {drift:e}"
+        );
+        // A restored state steps on bit for bit (the surface it had is in it).
+        let mut again = collapsing_block(SchemeParams {
+            free_surface_floor: Some(beta),
+            ..test_params(BLOCK_DX)
+        });
+        again.restore(sim.state()).unwrap();
+        for _ in 0..20 {
+            sim.step(1.0).unwrap();
+            again.step(1.0).unwrap();
+        }
+        assert_eq!(sim.fluid.rho, again.fluid.rho);
+        assert_eq!(sim.fluid.pos, again.fluid.pos);
+    }
+
     #[test]
     fn a_sound_speed_that_follows_the_flow_stays_ten_times_ahead() {
         let slow = Tait::new(1000.0, 8.0, 7);

@@ -32,6 +32,11 @@ pub struct SimulationState<'a> {
     /// case set it (`None` from checkpoints written before this existed).
     #[serde(default)]
     sound_speed: Option<f64>,
+    /// The fluid's kernel sums of volumes at the last evaluation, with the
+    /// free-surface floor (which particles the next step treats as at the
+    /// surface); empty without it.
+    #[serde(default)]
+    volume_sums: Cow<'a, [f64]>,
 }
 
 impl SimulationState<'_> {
@@ -76,6 +81,7 @@ impl Simulation {
             interactions: self.interactions,
             active_boundary_steps: self.active_boundary_steps,
             sound_speed: Some(self.params.eos.sound_speed),
+            volume_sums: Cow::Borrowed(&self.volume_sums),
         }
     }
 
@@ -100,7 +106,12 @@ impl Simulation {
         }
         let f = &state.fluid;
         let lengths = [f.id.len(), f.vel.len(), f.rho.len(), f.mass.len()];
-        if lengths.iter().any(|&l| l != n) || state.acc.len() != n || state.drho.len() != n {
+        let volumes = state.volume_sums.len();
+        if lengths.iter().any(|&l| l != n)
+            || state.acc.len() != n
+            || state.drho.len() != n
+            || (volumes != 0 && volumes != n)
+        {
             return refuse("the fluid arrays differ in length".into());
         }
         let b = self.boundary.len();
@@ -122,6 +133,7 @@ impl Simulation {
         self.boundary.rho = state.boundary_rho.into_owned();
         self.rates.acc = state.acc.into_owned();
         self.rates.drho = state.drho.into_owned();
+        self.volume_sums = state.volume_sums.into_owned();
         let rated = state.rated_boundary.into_owned();
         self.rates
             .set_boundary_rates(&rated, &state.drho_rated_boundary);

@@ -1,0 +1,158 @@
+//! The free surface carries no tension: an optional density floor for the
+//! fluid particles at a free surface.
+//!
+//! Continuity (eq. 3) lowers the density of water that spreads, and Tait's
+//! equation (eq. 5) turns a density below rho0 into a negative pressure, so
+//! eq. (4) pulls spreading particles together. Inside a body of water that
+//! tension is what holds it together; at a free surface the pressure is the
+//! atmosphere's (zero), and water has no tensile strength there. Where a
+//! flood is one or two particles deep every particle is at the surface, and
+//! the tension pulls them into clumps (the tensile instability; README,
+//! Malpasset).
+//!
+//! A particle is at the free surface when its kernel sum of volumes,
+//! sum_b V_b W_ab over the fluid and the walls (V = m / rho), is below a
+//! fraction beta of a full support's (one): the number-density test of
+//! MPS's free-surface condition (Koshizuka & Oka 1996 set P = 0 where the
+//! number density is below beta = 0.97 of the interior's). Here only the
+//! tension is taken away: such a particle's density is raised to rho0 if it
+//! is below, so its pressure is never negative; compression is left alone
+//! (setting P = 0 there too would let particles run into each other). The
+//! elastic energy the raise takes away is booked in the energy budget.
+
+#[cfg(test)]
+use crate::kernel::SmoothingKernel;
+#[cfg(test)]
+use crate::neighbour_grid::{NeighbourGrid, for_each_neighbour};
+#[cfg(test)]
+use crate::particles::Vec3;
+use rayon::prelude::*;
+
+/// sum_b V_b W_ab for every fluid particle a, over the fluid (a itself
+/// included) and the walls within the support: about 1 inside the water,
+/// about 3/4 for the top layer of a lattice under a flat free surface
+/// (Wendland C2, h = 1.42 dx), less on a thin sheet or a drop.
+/// The fluid must be in the grid's order. The plain sum over each
+/// particle's whole block; a run gets the same sums from its fluid pass
+/// (`FluidRatesOut::volume_sums`), which the tests check against this.
+#[cfg(test)]
+pub(crate) fn kernel_volume_sums<K: SmoothingKernel>(
+    kernel: &K,
+    grid: &NeighbourGrid,
+    fluid_pos: &[Vec3],
+    fluid_volume: &[f64],
+    wall_pos: &[Vec3],
+    wall_volume: impl Fn(usize) -> f64 + Sync,
+) -> Vec<f64> {
+    let s = kernel.support();
+    let s2 = s * s;
+    let cells = &grid.fluid_cells;
+    let per_cell: Vec<Vec<f64>> = (0..cells.cell_count())
+        .into_par_iter()
+        .map(|u| {
+            let block = cells.block(&grid.lattice, cells.coords(&grid.lattice, u));
+            cells
+                .particles(u)
+                .map(|a| {
+                    let pa = &fluid_pos[a];
+                    let mut sum = 0.0;
+                    for_each_neighbour(&block, pa, fluid_pos, s2, |b, _, r2| {
+                        sum += fluid_volume[b] * kernel.w(r2.sqrt());
+                    });
+                    for_each_neighbour(&grid.fluid_boundary[u], pa, wall_pos, s2, |w, _, r2| {
+                        sum += wall_volume(w) * kernel.w(r2.sqrt());
+                    });
+                    sum
+                })
+                .collect()
+        })
+        .collect();
+    per_cell.concat()
+}
+
+/// Raises to `rho0` the density of every particle whose kernel sum is below
+/// `beta` and whose density is below `rho0`; returns how many it raised.
+pub fn floor_surface_density(rho: &mut [f64], sums: &[f64], beta: f64, rho0: f64) -> usize {
+    rho.par_iter_mut()
+        .zip(sums)
+        .map(|(r, &s)| {
+            if s < beta && *r < rho0 {
+                *r = rho0;
+                1
+            } else {
+                0
+            }
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::WendlandC2;
+    use crate::neighbour_grid::CellLattice;
+
+    /// A slab of water 6 spacings deep on a wall of 3 layers: the sum is
+    /// about 1 in the interior and next to the wall, about 3/4 at the top,
+    /// and the floor raises the top's densities and leaves the interior's.
+    #[test]
+    fn the_floor_takes_the_tension_from_the_surface_only() {
+        let (dx, h) = (0.1, 0.142);
+        let kernel = WendlandC2::new(h);
+        let lattice_of = |nz: std::ops::Range<i32>| {
+            let mut p = Vec::new();
+            for i in 0..12 {
+                for j in 0..12 {
+                    for k in nz.clone() {
+                        p.push(Vec3::new(
+                            (i as f64 + 0.5) * dx,
+                            (j as f64 + 0.5) * dx,
+                            (k as f64 + 0.5) * dx,
+                        ));
+                    }
+                }
+            }
+            p
+        };
+        let walls = lattice_of(-3..0);
+        let fluid = lattice_of(0..6);
+        let lattice = CellLattice::new(Vec3::repeat(-0.5), Vec3::repeat(1.7), 2.0 * h);
+        let (mut grid, order) = NeighbourGrid::new(lattice, &walls);
+        let walls: Vec<Vec3> = order.iter().map(|&i| walls[i as usize]).collect();
+        let order = grid.update_fluid(&fluid);
+        let fluid: Vec<Vec3> = order.iter().map(|&i| fluid[i as usize]).collect();
+        let v = dx * dx * dx;
+        let sums = kernel_volume_sums(&kernel, &grid, &fluid, &vec![v; fluid.len()], &walls, |_| v);
+        // Away from the side edges, by height.
+        let at = |k: i32| {
+            let z = (k as f64 + 0.5) * dx;
+            let i = fluid
+                .iter()
+                .position(|p| (p - Vec3::new(0.65, 0.65, z)).norm() < 1e-9)
+                .unwrap();
+            sums[i]
+        };
+        for k in 0..4 {
+            assert!((at(k) - 1.0).abs() < 0.03, "layer {k}: {}", at(k));
+        }
+        assert!(at(5) > 0.7 && at(5) < 0.85, "top layer: {}", at(5));
+        // One spacing further down the support is as good as whole.
+        assert!(at(4) > 0.97, "second layer: {}", at(4));
+        let mut rho = vec![999.0; fluid.len()];
+        let raised = floor_surface_density(&mut rho, &sums, 0.97, 1000.0);
+        assert!(raised > 0);
+        for (i, p) in fluid.iter().enumerate() {
+            let inner = (0.3..1.0).contains(&p.x) && (0.3..1.0).contains(&p.y) && p.z < 0.35;
+            if inner {
+                assert_eq!(rho[i], 999.0, "interior particle at {p:?}");
+            }
+            if p.z > 0.5 {
+                assert_eq!(rho[i], 1000.0, "top particle at {p:?}");
+            }
+        }
+        // Compression is left alone.
+        let mut rho = vec![1001.0; fluid.len()];
+        assert_eq!(floor_surface_density(&mut rho, &sums, 0.97, 1000.0), 0);
+        assert!(rho.iter().all(|&r| r == 1001.0));
+    }
+}
