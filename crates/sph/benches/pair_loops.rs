@@ -127,9 +127,7 @@ fn force_loop(c: &mut Criterion) {
             1.0,
         );
         let diffusion = DensityDiffusion::new(0.1, h, &eos, terms.gravity, terms.eta2);
-        let mut drho = vec![0.0; pos.len()];
-        let mut acc = vec![Vec3::zeros(); pos.len()];
-        let mut sums = Vec::new();
+        let mut rates = Vec::new();
         let mut drho_boundary = vec![0.0; walls.len()];
         let mut pass = || {
             // As a step does: the active walls' rates back to zero.
@@ -137,9 +135,7 @@ fn force_loop(c: &mut Criterion) {
                 drho_boundary[i as usize] = 0.0;
             }
             let out = FluidRatesOut {
-                drho: &mut drho,
-                acc: &mut acc,
-                sums: &mut sums,
+                rates: &mut rates,
                 drho_boundary: &mut drho_boundary,
                 volume_sums: None,
             };

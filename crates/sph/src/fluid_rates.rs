@@ -55,16 +55,14 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::ops::Range;
 
-/// Where the pass writes: one entry per fluid particle in each, and the
-/// walls' density rates.
+/// Where the pass writes: one entry per fluid particle, and the walls'
+/// density rates.
 pub struct FluidRatesOut<'a> {
-    /// d rho / dt (eq. 3, with diffusion).
-    pub drho: &'a mut [f64],
-    /// d v / dt (eq. 4, with gravity).
-    pub acc: &'a mut [Vec3],
-    /// The sums as the pass adds them up, (d rho / dt, d v / dt without
-    /// gravity) per particle in one record (kept from call to call).
-    pub sums: &'a mut Vec<F64x4>,
+    /// Per fluid particle, (d rho / dt (eq. 3, with diffusion), d v / dt
+    /// (eq. 4, with gravity)) in one record: the pass adds its pairs'
+    /// shares into the records, then gravity (resized to the fluid, so
+    /// that the caller's array is reused from call to call).
+    pub rates: &'a mut Vec<F64x4>,
     /// d rho / dt of every boundary particle (eq. 3 over its fluid
     /// neighbours): those of the active boundary must be zero on entry and
     /// are summed here; the others have no fluid neighbour and stay zero.
@@ -114,14 +112,12 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
     out: FluidRatesOut<'_>,
 ) -> FluidRatesReport {
     let FluidRatesOut {
-        drho,
-        acc,
-        sums,
+        rates: sums,
         drho_boundary,
         volume_sums,
     } = out;
     sums.clear();
-    sums.resize(drho.len(), F64x4::default());
+    sums.resize(sets.fluid.pos.len(), F64x4::default());
     let mut no_volumes: [f64; 0] = [];
     let volume_sums = match volume_sums {
         Some(v) => {
@@ -168,13 +164,11 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
             .collect();
         found.extend(of_phase);
     }
-    drho.par_iter_mut()
-        .zip(acc.par_iter_mut())
-        .zip(sums.par_iter())
-        .for_each(|((drho, acc), sum)| {
-            *drho = sum.0[0];
-            *acc = terms.gravity + Vec3::new(sum.0[1], sum.0[2], sum.0[3]);
-        });
+    let g = terms.gravity;
+    sums.par_iter_mut().for_each(|sum| {
+        let r = &mut sum.0;
+        (r[1], r[2], r[3]) = (g.x + r[1], g.y + r[2], g.z + r[3]);
+    });
     found
         .iter()
         .fold(FluidRatesReport::default(), |total, job| FluidRatesReport {
@@ -759,16 +753,15 @@ mod tests {
         let (f, b) = (&sets.fluid, &sets.boundary);
         let n = f.pos.len();
         let mut volumes = vec![f64::NAN; n];
-        let (mut drho2, mut acc2) = (vec![0.0; n], vec![Vec3::zeros(); n]);
+        let mut rates = Vec::new();
         let mut drho_boundary = vec![0.0; b.pos.len()];
         let out = FluidRatesOut {
-            drho: &mut drho2,
-            acc: &mut acc2,
-            sums: &mut Vec::new(),
+            rates: &mut rates,
             drho_boundary: &mut drho_boundary,
             volume_sums: Some(&mut volumes),
         };
         fluid_rates(sets, diffusion, terms, out);
+        let (drho2, acc2) = split_rates(&rates);
         assert_eq!(drho, &drho2[..]);
         assert_eq!(acc, &acc2[..]);
         let volume: Vec<f64> = (0..n).map(|i| f.mass[i] / f.rho[i]).collect();
@@ -793,22 +786,31 @@ mod tests {
         assert!(inner > 0 && outer > 0, "{inner} / {outer}");
     }
 
+    /// The records' d rho / dt and d v / dt as two arrays.
+    fn split_rates(rates: &[F64x4]) -> (Vec<f64>, Vec<Vec3>) {
+        let drho = rates.iter().map(|r| r.0[0]).collect();
+        let acc = rates
+            .iter()
+            .map(|r| Vec3::new(r.0[1], r.0[2], r.0[3]))
+            .collect();
+        (drho, acc)
+    }
+
     fn compare<K: SmoothingKernel>(
         sets: &PairSets<'_, K>,
         diffusion: Option<&DensityDiffusion>,
         terms: &MomentumTerms,
     ) {
         let n = sets.fluid.pos.len();
-        let (mut drho, mut acc) = (vec![0.0; n], vec![Vec3::zeros(); n]);
+        let mut rates = Vec::new();
         let mut drho_boundary = vec![0.0; sets.boundary.pos.len()];
         let out = FluidRatesOut {
-            drho: &mut drho,
-            acc: &mut acc,
-            sums: &mut Vec::new(),
+            rates: &mut rates,
             drho_boundary: &mut drho_boundary,
             volume_sums: None,
         };
         let found = fluid_rates(sets, diffusion, terms, out);
+        let (drho, acc) = split_rates(&rates);
         compare_wall_rates(sets, &drho_boundary);
         compare_volume_sums(sets, diffusion, terms, (&drho, &acc));
         // The power's sum and its scale.

@@ -3,6 +3,7 @@
 //! Positions and velocities are f64 (`nalgebra::Vector3<f64>`), so a 5 m
 //! particle 15 km from the origin still resolves sub-micrometre increments.
 
+use crate::simd::F64x4;
 use nalgebra::Vector3;
 
 pub type Vec3 = Vector3<f64>;
@@ -88,6 +89,19 @@ pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], scrat
     scratch.clear();
     scratch.par_extend(order.par_iter().map(|&i| v[i as usize]));
     std::mem::swap(v, scratch);
+}
+
+/// Reorders records of four lanes by `order` (as [`gather`]) one lane at a
+/// time through `scratch`, so that no second array of records is needed.
+pub(crate) fn gather_lanes(v: &mut [F64x4], order: &[u32], scratch: &mut Vec<f64>) {
+    use rayon::prelude::*;
+    for lane in 0..4 {
+        scratch.clear();
+        scratch.par_extend(order.par_iter().map(|&i| v[i as usize].0[lane]));
+        v.par_iter_mut()
+            .zip(scratch.par_iter())
+            .for_each(|(r, &x)| r.0[lane] = x);
+    }
 }
 
 /// Fixed boundary particles: they never move, but their density (set by the

@@ -33,7 +33,7 @@ use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms, Tension};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
-use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather};
+use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather, gather_lanes};
 use crate::reduce::{max_by, sum_by};
 use crate::simd::F64x4;
 use crate::time_step::{Limiter, stable_dt};
@@ -186,8 +186,10 @@ fn elastic_energy_per_mass(eos: &Tait, rho: f64) -> f64 {
 /// The rates d v / dt and d rho / dt at the current state.
 #[derive(Clone, Debug, Default)]
 struct Rates {
-    acc: Vec<Vec3>,
-    drho: Vec<f64>,
+    /// Per fluid particle, (d rho / dt, d v / dt) in one record: the fluid
+    /// pass sums into these records and adds gravity in place, so the rates
+    /// need no array of their own (32 bytes per particle).
+    fluid: Vec<F64x4>,
     /// One entry per boundary particle, non-zero only for `rated_boundary`.
     drho_boundary: Vec<f64>,
     /// The boundary particles whose rate was evaluated last (the active
@@ -196,6 +198,25 @@ struct Rates {
 }
 
 impl Rates {
+    /// d v / dt of fluid particle `i`.
+    #[inline]
+    fn acc(&self, i: usize) -> Vec3 {
+        let r = &self.fluid[i].0;
+        Vec3::new(r[1], r[2], r[3])
+    }
+
+    /// d rho / dt of fluid particle `i`.
+    #[inline]
+    fn drho(&self, i: usize) -> f64 {
+        self.fluid[i].0[0]
+    }
+
+    /// The fluid's rates at rest: a state whose rates are still to be evaluated.
+    fn zero_fluid(&mut self, n: usize) {
+        self.fluid.clear();
+        self.fluid.resize(n, F64x4::default());
+    }
+
     /// The boundary rates that may be non-zero, in `rated_boundary` order.
     fn rated_boundary_values(&self) -> Vec<f64> {
         self.rated_boundary
@@ -293,8 +314,6 @@ pub struct Simulation {
     pred: Predicted,
     /// Power of the pressure and viscous forces on the fluid at the last evaluation.
     force_power: ForcePower,
-    /// The fluid pass's per-particle sums (kept so that a step allocates nothing).
-    pair_sums: Vec<F64x4>,
     /// Each fluid particle's kernel sum of volumes at the last evaluation,
     /// for the free-surface floor (empty without it).
     volume_sums: Vec<f64>,
@@ -363,8 +382,7 @@ impl Simulation {
             params,
             fluid,
             rates: Rates {
-                acc: vec![Vec3::zeros(); n],
-                drho: vec![0.0; n],
+                fluid: vec![F64x4::default(); n],
                 drho_boundary: vec![0.0; boundary.len()],
                 rated_boundary: Vec::new(),
             },
@@ -375,7 +393,6 @@ impl Simulation {
             grid,
             pred: Predicted::default(),
             force_power: ForcePower::default(),
-            pair_sums: Vec::new(),
             volume_sums: Vec::new(),
             surface_clamped: Vec::new(),
             boundary_undo: Vec::new(),
@@ -425,9 +442,10 @@ impl Simulation {
         if dt < self.params.time_step.min_dt_s && limiter != Limiter::EndOfRun {
             let a = (0..self.fluid.len())
                 .max_by(|&i, &j| {
-                    self.rates.acc[i]
+                    self.rates
+                        .acc(i)
                         .norm()
-                        .total_cmp(&self.rates.acc[j].norm())
+                        .total_cmp(&self.rates.acc(j).norm())
                 })
                 .unwrap_or(0);
             return Err(SphError::Unstable {
@@ -437,7 +455,7 @@ impl Simulation {
                 position: self.fluid.pos[a],
                 reason: format!(
                     "the largest acceleration {:.3e} m/s^2: the time step collapsed to {dt:.3e} s",
-                    self.rates.acc[a].norm()
+                    self.rates.acc(a).norm()
                 ),
             });
         }
@@ -485,8 +503,7 @@ impl Simulation {
             // evaluated at that state itself (a zero-length prediction), so
             // the restored simulation is whole: it can be saved or stepped on.
             let n = self.fluid.len();
-            self.rates.acc = vec![Vec3::zeros(); n];
-            self.rates.drho = vec![0.0; n];
+            self.rates.zero_fluid(n);
             // The failed step's surface (the evaluation below finds it anew).
             self.volume_sums.clear();
             self.neighbour_grid();
@@ -599,7 +616,7 @@ impl Simulation {
 
     fn time_step(&self, v_max: f64) -> (f64, Limiter) {
         let n = self.fluid.len();
-        let a_max = max_by(n, |i| self.rates.acc[i].norm());
+        let a_max = max_by(n, |i| self.rates.acc(i).norm());
         let p = &self.params;
         stable_dt(
             &p.time_step,
@@ -613,17 +630,15 @@ impl Simulation {
 
     fn half_kick(&mut self, dt: f64) {
         let half = 0.5 * dt;
-        let (acc, drho) = (&self.rates.acc, &self.rates.drho);
-        self.fluid
-            .vel
-            .par_iter_mut()
-            .zip(acc)
-            .for_each(|(v, a)| *v += a * half);
-        self.fluid
-            .rho
-            .par_iter_mut()
-            .zip(drho)
-            .for_each(|(r, d)| *r += d * half);
+        let rates = &self.rates.fluid;
+        (&mut self.fluid.vel, &mut self.fluid.rho)
+            .into_par_iter()
+            .zip(rates)
+            .for_each(|((v, r), rate)| {
+                let [d, ax, ay, az] = rate.0;
+                *v += Vec3::new(ax, ay, az) * half;
+                *r += d * half;
+            });
         if !self.params.boundary.integrates_wall_density() {
             return;
         }
@@ -687,9 +702,7 @@ impl Simulation {
             let keep: Vec<bool> = fate.iter().map(|f| *f == 0).collect();
             self.fluid.retain(&keep);
             let mut k = keep.iter();
-            self.rates.acc.retain(|_| *k.next().unwrap());
-            let mut k = keep.iter();
-            self.rates.drho.retain(|_| *k.next().unwrap());
+            self.rates.fluid.retain(|_| *k.next().unwrap());
             if !self.volume_sums.is_empty() {
                 let mut k = keep.iter();
                 self.volume_sums.retain(|_| *k.next().unwrap());
@@ -705,8 +718,7 @@ impl Simulation {
         // reordering, which then allocates nothing.
         let (vectors, scalars) = (&mut self.pred.vel, &mut self.pred.rho);
         self.fluid.permute(&order, vectors, scalars);
-        gather(&mut self.rates.acc, &order, vectors);
-        gather(&mut self.rates.drho, &order, scalars);
+        gather_lanes(&mut self.rates.fluid, &order, scalars);
         if !self.volume_sums.is_empty() {
             gather(&mut self.volume_sums, &order, scalars);
         }
@@ -729,14 +741,10 @@ impl Simulation {
         pred.p_over_rho2.resize(n, 0.0);
         (&mut pred.vel, &mut pred.rho, &mut pred.p_over_rho2)
             .into_par_iter()
-            .zip((
-                &self.fluid.vel,
-                &self.rates.acc,
-                &self.fluid.rho,
-                &self.rates.drho,
-            ))
-            .for_each(|((v_pred, rho_pred, p_over_rho2), (v, a, rho, drho))| {
-                *v_pred = v + a * half;
+            .zip((&self.fluid.vel, &self.fluid.rho, &self.rates.fluid))
+            .for_each(|((v_pred, rho_pred, p_over_rho2), (v, rho, rate))| {
+                let [drho, ax, ay, az] = rate.0;
+                *v_pred = v + Vec3::new(ax, ay, az) * half;
                 *rho_pred = rho + drho * half;
                 *p_over_rho2 = eos.pressure(*rho_pred) / (*rho_pred * *rho_pred);
             });
@@ -837,9 +845,7 @@ impl Simulation {
             inv_w_spacing: 1.0 / kernel.w(t.spacing),
         });
         let out = FluidRatesOut {
-            drho: &mut rates.drho,
-            acc: &mut rates.acc,
-            sums: &mut self.pair_sums,
+            rates: &mut rates.fluid,
             drho_boundary: &mut rates.drho_boundary,
             volume_sums: p.free_surface_floor.map(|_| {
                 self.volume_sums.resize(self.fluid.len(), 0.0);
@@ -862,12 +868,12 @@ impl Simulation {
     /// (boundary particles at rest included). What the sum is not zero by is
     /// the diffusion term's elastic power, computed so without a pair loop of its own.
     fn energy_rates(&mut self) {
-        let n = self.rates.acc.len();
+        let n = self.rates.fluid.len();
         let (f, fp) = (&self.fluid, &self.force_power);
         let viscous = fp.viscous;
         let fluid = fp.pressure
             + sum_by(n, |i| {
-                f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho[i]
+                f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho(i)
             });
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
@@ -1131,7 +1137,7 @@ mod tests {
                 max: Vec3::new(1.5, 1.5, 1.5),
             };
             let sim = Simulation::new(params, fluid, floor, domain, None).unwrap();
-            (sim.rates.acc[0], sim.force_power)
+            (sim.rates.acc(0), sim.force_power)
         };
         let (no_slip, p1) = accelerate(1.0);
         let (free_slip, p0) = accelerate(0.0);
@@ -1185,9 +1191,9 @@ mod tests {
         assert_eq!(sim.steps(), steps + 50);
         assert!(
             sim.rates
-                .acc
+                .fluid
                 .iter()
-                .all(|a| a.iter().all(|x| x.is_finite()))
+                .all(|r| r.0.iter().all(|x| x.is_finite()))
         );
         assert!((sim.mass_now() - sim.mass_initial()).abs() < 1e-12 * sim.mass_initial());
     }

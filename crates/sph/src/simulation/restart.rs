@@ -8,11 +8,13 @@ use super::{Simulation, Totals};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
 use crate::particles::{FluidParticles, Vec3};
+use crate::simd::F64x4;
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 
 /// A simulation's state at a step boundary. Borrowed from the simulation by
-/// [`Simulation::state`] (nothing is copied to write it), owned once read back.
+/// [`Simulation::state`] (only the rates are copied to write it), owned
+/// once read back.
 #[derive(Debug, Serialize, Deserialize)]
 pub struct SimulationState<'a> {
     fluid: Cow<'a, FluidParticles>,
@@ -71,8 +73,18 @@ impl Simulation {
             fluid: Cow::Borrowed(&self.fluid),
             boundary_fingerprint: fingerprint(self),
             boundary_rho: Cow::Borrowed(&self.boundary.rho),
-            acc: Cow::Borrowed(&self.rates.acc),
-            drho: Cow::Borrowed(&self.rates.drho),
+            // The rates are records in the simulation; saved as two arrays
+            // (the checkpoint format from before), copied here.
+            acc: Cow::Owned(
+                (0..self.rates.fluid.len())
+                    .map(|i| self.rates.acc(i))
+                    .collect(),
+            ),
+            drho: Cow::Owned(
+                (0..self.rates.fluid.len())
+                    .map(|i| self.rates.drho(i))
+                    .collect(),
+            ),
             rated_boundary: Cow::Borrowed(&self.rates.rated_boundary),
             drho_rated_boundary: self.rates.rated_boundary_values(),
             totals: self.totals,
@@ -131,8 +143,9 @@ impl Simulation {
         }
         self.fluid = state.fluid.into_owned();
         self.boundary.rho = state.boundary_rho.into_owned();
-        self.rates.acc = state.acc.into_owned();
-        self.rates.drho = state.drho.into_owned();
+        self.rates.fluid = (state.acc.iter().zip(state.drho.iter()))
+            .map(|(a, &d)| F64x4([d, a.x, a.y, a.z]))
+            .collect();
         self.volume_sums = state.volume_sums.into_owned();
         let rated = state.rated_boundary.into_owned();
         self.rates
