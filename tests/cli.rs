@@ -105,30 +105,18 @@ fn out_of_range_values_name_the_field_and_the_range() {
     let (code, err) = run_into(&case, &out, &["--set", "scene.spacing_m=0.07"]);
     assert_eq!(code, 2);
     assert!(err.contains("whole cells within 12.5 %"), "{err}");
-    let (code, err) = run_into(&case, &out, &["--set", "scene.jitter=0.7"]);
-    assert_eq!(code, 2);
-    assert!(
-        err.contains("scene.jitter = 0.7") && err.contains("[0, 0.5)"),
-        "{err}"
-    );
-    let (code, err) = run_into(&case, &out, &["--set", "scheme.wall_viscosity_factor=-1"]);
-    assert_eq!(code, 2);
-    assert!(
-        err.contains("scheme.wall_viscosity_factor = -1") && err.contains(">= 0"),
-        "{err}"
-    );
-    let (code, err) = run_into(&case, &out, &["--set", "scheme.tensile_correction=2"]);
-    assert_eq!(code, 2);
-    assert!(
-        err.contains("scheme.tensile_correction = 2") && err.contains("[0, 1]"),
-        "{err}"
-    );
-    let (code, err) = run_into(&case, &out, &["--set", "scheme.free_surface_floor=1.5"]);
-    assert_eq!(code, 2);
-    assert!(
-        err.contains("scheme.free_surface_floor = 1.5") && err.contains("[0, 1]"),
-        "{err}"
-    );
+    // Each out-of-range value: the field = value, and the range expected.
+    for (set, range) in [
+        ("scene.jitter=0.7", "[0, 0.5)"),
+        ("scheme.wall_viscosity_factor=-1", ">= 0"),
+        ("scheme.tensile_correction=2", "[0, 1]"),
+        ("scheme.free_surface_floor=1.5", "[0, 1]"),
+    ] {
+        let (code, err) = run_into(&case, &out, &["--set", set]);
+        assert_eq!(code, 2, "{set}");
+        let named = set.replacen('=', " = ", 1);
+        assert!(err.contains(&named) && err.contains(range), "{set}: {err}");
+    }
     let (code, err) = stderr_of(&["run", case.to_str().unwrap(), "--set", "output.nope=1"]);
     assert_eq!(code, 2);
     assert!(err.contains("nope"), "{err}");
