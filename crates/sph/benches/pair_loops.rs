@@ -130,22 +130,27 @@ fn force_loop(c: &mut Criterion) {
         let diffusion = DensityDiffusion::new(0.1, h, &eos, terms.gravity, terms.eta2);
         let mut rates = Vec::new();
         let mut drho_boundary = vec![0.0; walls.len()];
-        let mut pass = || {
-            // As a step does: the active walls' rates back to zero.
-            for &i in &grid.active_boundary {
-                drho_boundary[i as usize] = 0.0;
-            }
-            let out = FluidRatesOut {
-                rates: &mut rates,
-                drho_boundary: &mut drho_boundary,
-                surface_sums: None,
+        let mut surface_sums = Vec::new();
+        // Without and with the kernel sums that the free-surface floor and
+        // bed friction need (`FluidRatesOut::surface_sums`).
+        for (name, with_sums) in [("plain", false), ("surface_sums", true)] {
+            let mut pass = || {
+                // As a step does: the active walls' rates back to zero.
+                for &i in &grid.active_boundary {
+                    drho_boundary[i as usize] = 0.0;
+                }
+                let out = FluidRatesOut {
+                    rates: &mut rates,
+                    drho_boundary: &mut drho_boundary,
+                    surface_sums: with_sums.then_some(&mut surface_sums),
+                };
+                fluid_rates(&sets, Some(&diffusion), &terms, out).interactions
             };
-            fluid_rates(&sets, Some(&diffusion), &terms, out).interactions
-        };
-        group.throughput(Throughput::Elements(pass()));
-        group.bench_function(BenchmarkId::from_parameter(pos.len()), |bench| {
-            bench.iter(|| black_box(pass()))
-        });
+            group.throughput(Throughput::Elements(pass()));
+            group.bench_function(BenchmarkId::new(name, pos.len()), |bench| {
+                bench.iter(|| black_box(pass()))
+            });
+        }
     }
     group.finish();
 }

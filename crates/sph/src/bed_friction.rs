@@ -20,14 +20,18 @@
 //! a fraction of the spacing deep (0.27 dx for the cubic spline at h = 1.3
 //! dx), so a particle that leaves the front slows like the thin sheet it
 //! stands for instead of sliding on. The sum reaches only the neighbours
-//! within the support, so it reads at most about the support's height:
-//! deeper water is taken as that deep, where the friction per unit mass is
-//! small anyway.
+//! within the support, so it reads at most about the support's height L.
 //!
 //! A particle takes the friction when its support reaches the ground (its
 //! sum of the walls' volumes, [`SurfaceSums::WALL`], is positive): in a
 //! flow up to the support's height deep that is the whole column, as the
-//! law means. In deeper water the particles above are left out.
+//! law means. In water of depth D deeper than L the particles above are
+//! left out, and those below read d = L: the layer that takes the friction,
+//! about L deep, is held back by rho L g n^2 u^2 / L^(4/3) per unit area,
+//! against the law's rho g n^2 u^2 / D^(1/3) for the whole column. So the
+//! bed stress of deep water comes out (D / L)^(1/3) too large: 1.2-1.3 for
+//! Malpasset's gorge, about 50 m deep, at 10 m spacing (L about 20-28 m),
+//! and not at all at 20 m, where the flow is within the support.
 //!
 //! The friction's power, sum m_a v_a . a_a (never positive), is booked with
 //! the viscous dissipation in the energy budget.

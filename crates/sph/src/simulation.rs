@@ -1330,8 +1330,11 @@ mod tests {
             };
             let params = SchemeParams {
                 wall_viscosity_factor: 0.0,
-                // Dynamic walls drag a sheet this thin by themselves, free
-                // slip or not: it keeps 0.82 of its speed to 0.2 s.
+                // Dynamic walls slow this sheet by themselves, free slip or
+                // not: set moving from its start lattice, it keeps 0.82 of
+                // its speed to 0.2 s (settling while it slides; an endless
+                // sheet that accelerates from rest two particles deep is
+                // not slowed, one particle deep it is: `examples/thin_sheet.rs`).
                 boundary: BoundaryModel::Extrapolated,
                 bed_friction: friction,
                 ..test_params(dx)
