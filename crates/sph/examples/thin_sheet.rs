@@ -23,8 +23,8 @@
 //!
 //! The flow is the same at any scale with the same Froude number, slope,
 //! depth in spacings and c_s / u (here c_s = 20 m/s, at least 10 u): at
-//! dx = 20 m, Malpasset's lower valley (a sheet one or two particles deep
-//! at 3-7 m/s on slopes of a few tenths of a degree) is Fr = 0.2-0.5.
+//! dx = 20 m, Malpasset's lower valley (a front of 5.6-6.8 m/s a few metres
+//! deep, so one particle, on slopes of 0.23-0.26 degrees) is Fr = 0.4-0.5.
 
 use dambreak_sph::*;
 

@@ -35,6 +35,17 @@
 //!
 //! The friction's power, sum m_a v_a . a_a (never positive), is booked with
 //! the viscous dissipation in the energy budget.
+//!
+//! Stability needs no criterion of its own. The friction is a decay at the
+//! rate k = g n^2 |v| / d^(4/3), and the step's kick-drift-kick multiplies
+//! v by 1 - k dt + (k dt)^2 / 2 per step, which is stable for k dt <= 2.
+//! The force criterion (`time_step`) already keeps dt <= f sqrt(h / |a|)
+//! with |a| >= k |v|, so k dt <= f sqrt(g n^2 h / d^(4/3)). The depth is
+//! never below a lone particle's own 0.27 dx, so at h = 1.42 dx this is
+//! k dt <= 9 f n / dx^(1/6): at most 2 for the shipped f = 0.25 with any
+//! n the case accepts (<= 0.2) down to dx = 0.13 mm. Only a force factor
+//! raised well above its default could let a very rough bed at laboratory
+//! scale outrun it.
 
 use crate::fluid_rates::SurfaceSums;
 use crate::particles::Vec3;
