@@ -22,16 +22,21 @@
 //! Froude number u / sqrt(g dx) of the frictionless sheet at 2 s.
 //!
 //! The flow is the same at any scale with the same Froude number, slope,
-//! depth in spacings and c_s / u (here c_s = 20 m/s, at least 10 u): at
-//! dx = 20 m, Malpasset's lower valley (a front of 5.6-6.8 m/s a few metres
-//! deep, so one particle, on slopes of 0.23-0.26 degrees) is Fr = 0.4-0.5.
+//! depth in spacings and c_s / u (here c_s = 20 m/s, at least 10 u). At
+//! dx = 20 m the shallow half of Malpasset's reservoir, under 20 m deep, is
+//! a sheet one particle deep that has to start from rest towards the
+//! breach: the first column (README, Malpasset).
+//!
+//! The rows with the free-surface floor are Malpasset's scheme: the floor
+//! takes a one-particle sheet's tension away, which could have been what
+//! holds it.
 
 use dambreak_sph::*;
 
 const DX: f64 = 0.05;
 const G: f64 = 9.81;
 
-fn params(boundary: BoundaryModel, slope_deg: f64) -> SchemeParams {
+fn params(boundary: BoundaryModel, floor: Option<f64>, slope_deg: f64) -> SchemeParams {
     let theta = slope_deg.to_radians();
     SchemeParams {
         kernel: KernelKind::WendlandC2,
@@ -49,7 +54,7 @@ fn params(boundary: BoundaryModel, slope_deg: f64) -> SchemeParams {
         time_step: TimeStepFactors::default(),
         density_band: (0.8, 1.25),
         tensile_correction: None,
-        free_surface_floor: None,
+        free_surface_floor: floor,
         bed_friction: None,
     }
 }
@@ -78,11 +83,16 @@ fn domain() -> Domain {
 }
 
 /// The sheet's speed at 1 s and 2 s over the frictionless g sin(theta) t.
-fn slide(boundary: BoundaryModel, layers: f64, slope_deg: f64) -> Result<[f64; 2], SphError> {
+fn slide(
+    boundary: BoundaryModel,
+    floor: Option<f64>,
+    layers: f64,
+    slope_deg: f64,
+) -> Result<[f64; 2], SphError> {
     let lattice = setup::lattice_box(Vec3::zeros(), Vec3::new(8.0, 1.0, layers * DX), DX);
     let mut fluid = FluidParticles::default();
     fluid.push_lattice(&lattice, DX, |_| 1000.0);
-    let params = params(boundary, slope_deg);
+    let params = params(boundary, floor, slope_deg);
     let mut sim = Simulation::new(params, fluid, walls(boundary), domain(), None)?;
     let along = G * slope_deg.to_radians().sin();
     let mut ratio = [0.0; 2];
@@ -105,15 +115,28 @@ fn main() -> Result<(), SphError> {
         "| walls | layers | slope | Fr at 2 s, frictionless | speed over g sin(theta) t at 1 s / 2 s |"
     );
     println!("|---|---|---|---|---|");
-    let row = |name: &str, boundary, layers: f64, slope: f64| -> Result<(), SphError> {
+    let row = |name: &str, boundary, floor, layers: f64, slope: f64| -> Result<(), SphError> {
         let fr = G * slope.to_radians().sin() * 2.0 / (G * DX).sqrt();
-        let [one, two] = slide(boundary, layers, slope)?;
+        let [one, two] = slide(boundary, floor, layers, slope)?;
         println!("| {name} | {layers} | {slope} deg | {fr:.2} | {one:.2} / {two:.2} |");
         Ok(())
     };
     for layers in [1.0, 2.0, 4.0] {
         for slope in [0.5, 1.0, 2.0, 5.0] {
-            row("dynamic", BoundaryModel::Dynamic, layers, slope)?;
+            row("dynamic", BoundaryModel::Dynamic, None, layers, slope)?;
+        }
+    }
+    // Malpasset's scheme has the free-surface floor (`scheme.free_surface_floor`):
+    // no tension at the surface, which a sheet one particle deep is all of.
+    for layers in [1.0, 2.0] {
+        for slope in [0.5, 1.0, 2.0] {
+            row(
+                "dynamic, floor 0.97",
+                BoundaryModel::Dynamic,
+                Some(0.97),
+                layers,
+                slope,
+            )?;
         }
     }
     for (name, boundary) in [
@@ -121,7 +144,7 @@ fn main() -> Result<(), SphError> {
         ("extrapolated", BoundaryModel::Extrapolated),
     ] {
         for layers in [1.0, 2.0] {
-            row(name, boundary, layers, 1.0)?;
+            row(name, boundary, None, layers, 1.0)?;
         }
     }
     Ok(())
