@@ -29,7 +29,7 @@
 //! left out, and those below read d = L: the layer that takes the friction,
 //! about L deep, is held back by rho L g n^2 u^2 / L^(4/3) per unit area,
 //! against the law's rho g n^2 u^2 / D^(1/3) for the whole column. So the
-//! bed stress of deep water comes out (D / L)^(1/3) too large: 1.2-1.3 for
+//! bed stress of deep water comes out (D / L)^(1/3) too large: 1.2-1.4 for
 //! Malpasset's gorge, about 50 m deep, at 10 m spacing (L about 20-28 m),
 //! and not at all at 20 m, where the flow is within the support.
 //!
