@@ -2,11 +2,13 @@
 //! a case that does not fit (before the solver allocates, unless `--force`).
 
 /// Solver memory per particle \[bytes\], from the arrays `Simulation` holds
-/// (state, predicted state, rates, the step's backup, the neighbour grid),
-/// added to what building the scene took. Fitted to the peak resident set of
-/// runs on the reference machine: `cases/valley.ron` 51 MB (20 MB built
-/// scene, 3,532 fluid + 110,072 boundary particles; estimate +12 %) and
-/// `cases/malpasset.ron` 300 MB (99 MB, 1,573 + 573,101; estimate -6 %).
+/// (state, predicted state, rates, the step's start densities, the
+/// neighbour grid), added to what building the scene took. Fitted to the
+/// peak resident set of runs on the reference machine: `cases/valley.ron`
+/// 51 MB (20 MB built scene, 3,532 fluid + 110,072 boundary particles;
+/// estimate +12 %) and `cases/malpasset.ron` 300 MB (99 MB, 1,573 + 573,101;
+/// estimate -6 %), while each step still copied the fluid (64 bytes per
+/// fluid particle more than now): on the safe side for large fluids.
 pub const BYTES_PER_FLUID_PARTICLE: f64 = 480.0;
 pub const BYTES_PER_BOUNDARY_PARTICLE: f64 = 320.0;
 

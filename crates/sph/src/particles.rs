@@ -68,6 +68,15 @@ impl FluidParticles {
         gather(&mut self.mass, order, scalars);
     }
 
+    /// Moves every particle of `other` to the end.
+    pub(crate) fn append(&mut self, mut other: FluidParticles) {
+        self.id.append(&mut other.id);
+        self.pos.append(&mut other.pos);
+        self.vel.append(&mut other.vel);
+        self.rho.append(&mut other.rho);
+        self.mass.append(&mut other.mass);
+    }
+
     /// Keeps the particles for which `keep` is true, in order.
     pub(crate) fn retain(&mut self, keep: &[bool]) {
         fn filter<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {

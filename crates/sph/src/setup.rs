@@ -147,15 +147,23 @@ impl FittedLattice {
     pub fn points(&self) -> Vec<Vec3> {
         let [nx, ny, nz] = self.cells;
         let mut out = Vec::with_capacity(nx * ny * nz);
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let c = Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5);
-                    out.push(self.min + c.component_mul(&self.spacing));
-                }
-            }
-        }
+        out.extend(self.points_iter());
         out
+    }
+
+    /// The cell centres one by one, x fastest, in the order of [`Self::points`]:
+    /// for filtering a lattice without holding all of it (a tank's walls are
+    /// a thin shell of a box mostly inside it).
+    fn points_iter(&self) -> impl Iterator<Item = Vec3> + '_ {
+        let [nx, ny, nz] = self.cells;
+        (0..nz).flat_map(move |k| {
+            (0..ny).flat_map(move |j| {
+                (0..nx).map(move |i| {
+                    let c = Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5);
+                    self.min + c.component_mul(&self.spacing)
+                })
+            })
+        })
     }
 
     /// The same cells grown by `layers` on every side except the top: the
@@ -177,17 +185,15 @@ impl FittedLattice {
                 self.cells[1] as f64,
                 self.cells[2] as f64,
             ));
-        grown
-            .points()
-            .into_iter()
-            .filter(|p| {
-                !(p.x > self.min.x
-                    && p.x < max.x
-                    && p.y > self.min.y
-                    && p.y < max.y
-                    && p.z > self.min.z)
-            })
-            .collect()
+        let mut walls = Vec::with_capacity(self.tank_walls_count(layers));
+        walls.extend(grown.points_iter().filter(|p| {
+            !(p.x > self.min.x
+                && p.x < max.x
+                && p.y > self.min.y
+                && p.y < max.y
+                && p.z > self.min.z)
+        }));
+        walls
     }
 
     /// The outer `layers` cells of the box: the boundary particles of a solid
@@ -195,17 +201,11 @@ impl FittedLattice {
     pub fn shell(&self, layers: usize) -> Vec<Vec3> {
         let [nx, ny, nz] = self.cells;
         let outer = |i: usize, n: usize| i < layers || i + layers >= n;
-        let mut out = Vec::new();
-        let all = self.points();
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    if outer(i, nx) || outer(j, ny) || outer(k, nz) {
-                        out.push(all[(k * ny + j) * nx + i]);
-                    }
-                }
-            }
-        }
+        let mut out = Vec::with_capacity(self.shell_count(layers));
+        out.extend(self.points_iter().enumerate().filter_map(|(n, p)| {
+            let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
+            (outer(i, nx) || outer(j, ny) || outer(k, nz)).then_some(p)
+        }));
         out
     }
 }

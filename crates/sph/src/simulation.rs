@@ -16,8 +16,9 @@
 //!    fluid's pairs ([`crate::fluid_rates`]);
 //! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
 //! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
-//!    back to the start of the step (its rates evaluated afresh there) and
-//!    the failing state is kept for output.
+//!    back to the start of the step, to rounding, without a copy of it
+//!    (`StepStart`), its rates are evaluated afresh there, and the failing
+//!    state is kept for output.
 
 use crate::bed_friction::{BedFriction, add_bed_friction};
 use crate::boundary_model::{
@@ -279,14 +280,27 @@ fn pair_sets<'a, K: SmoothingKernel>(
     }
 }
 
-/// State at the start of a step, restored when the step goes unstable. The
-/// boundary densities a step changes are few (the active boundary), so they
-/// are kept as an undo log in the simulation rather than copied whole. The
-/// rates are not kept (32 bytes per particle): a restored state gets them
-/// evaluated afresh, as a new run's first state does.
-#[derive(Clone, Debug)]
-struct StepBackup {
-    fluid: FluidParticles,
+/// What a step keeps to go back to its start when it goes unstable, short
+/// of a copy of the fluid (72 bytes per particle).
+///
+/// Kick-drift-kick leaves the start in what the step holds anyway: with v'
+/// the half-kicked velocity (in the state until the second kick, and
+/// recovered from it as v - dt/2 a after), the prediction v' + dt/2 a_start
+/// (which the rates were evaluated at) gives v_start = 2 v' - v_pred, and
+/// x_start = x - dt v'. Both come back to rounding (a few units in the last
+/// place of v and of dt v), not bit for bit. The density is kept as it was
+/// (8 bytes per particle): the prediction's is clamped at the surface and
+/// the end's is floored, so neither gives it back. The boundary densities a
+/// step changes are few (the active boundary): an undo log in the
+/// simulation. The rates are not kept (32 bytes per particle): a restored
+/// state gets them evaluated afresh, as a new run's first state does.
+#[derive(Clone, Debug, Default)]
+struct StepStart {
+    /// Each fluid particle's density at the start of the step, in the
+    /// fluid's current order (sorted and thinned with it).
+    rho: Vec<f64>,
+    /// The fluid this step's outflow removed, as it was at the step's start.
+    removed: FluidParticles,
     totals: Totals,
 }
 
@@ -327,6 +341,8 @@ pub struct Simulation {
     surface_clamped: Vec<bool>,
     /// (particle, density before) for every boundary density this step changed.
     boundary_undo: Vec<(u32, f64)>,
+    /// What this step needs to go back to its start ([`StepStart`]).
+    start: StepStart,
     totals: Totals,
     steps: u64,
     mass_initial: f64,
@@ -402,6 +418,7 @@ impl Simulation {
             surface_sums: Vec::new(),
             surface_clamped: Vec::new(),
             boundary_undo: Vec::new(),
+            start: StepStart::default(),
             totals: Totals::default(),
             steps: 0,
             mass_initial,
@@ -434,10 +451,6 @@ impl Simulation {
         let v_max = self.max_speed();
         self.follow_flow(v_max);
         self.times.diagnostics += t.elapsed();
-        let backup = StepBackup {
-            fluid: self.fluid.clone(),
-            totals: self.totals,
-        };
         let t = Instant::now();
         let (mut dt, mut limiter) = self.time_step(v_max);
         if self.totals.time + dt >= t_end {
@@ -466,12 +479,13 @@ impl Simulation {
             });
         }
 
+        self.keep_step_start();
         let t = Instant::now();
         self.half_kick(dt);
         self.drift(dt);
         self.times.integrate += t.elapsed();
 
-        let removed = self.remove_outflow();
+        let removed = self.remove_outflow(dt);
         self.neighbour_grid();
 
         let t = Instant::now();
@@ -483,6 +497,16 @@ impl Simulation {
         let e = &self.totals.energy;
         let power_before = (e.viscous_power, e.diffusion_power, e.wall_power);
         let interactions = self.evaluate_rates();
+
+        let t = Instant::now();
+        // Rates that are not finite would leave nothing to go back from
+        // (v' is recovered from the second kick as v - dt/2 a).
+        let rates_finite = self.non_finite_rate();
+        self.times.diagnostics += t.elapsed();
+        if let Some(i) = rates_finite {
+            let e = self.non_finite_rate_error(i, dt);
+            return Err(self.return_to_step_start(dt, e, false));
+        }
 
         let t = Instant::now();
         self.integrate_energy(dt, power_before);
@@ -498,34 +522,101 @@ impl Simulation {
         let health = self.check_health();
         self.times.diagnostics += t.elapsed();
         if let Err(e) = health {
-            self.failed = Some(std::mem::replace(&mut self.fluid, backup.fluid));
-            for &(i, rho) in self.boundary_undo.iter().rev() {
-                self.boundary.rho[i as usize] = rho;
-            }
-            self.totals = backup.totals;
             self.steps -= 1;
-            // The restored fluid is already in cell order: this re-sort is the
-            // identity and only rebuilds the grid for it. Its rates are then
-            // evaluated at that state itself (a zero-length prediction), so
-            // the restored simulation is whole: it can be saved or stepped on.
-            let n = self.fluid.len();
-            self.rates.zero_fluid(n);
-            // The failed step's surface (the evaluation below finds it anew).
-            self.volume_sums.clear();
-            self.neighbour_grid();
-            self.predict(0.0);
-            if self.params.boundary.sets_wall_density_from_fluid() {
-                self.set_boundary_density_from_fluid();
-            }
-            self.evaluate_rates();
-            return Err(e);
+            return Err(self.return_to_step_start(dt, e, true));
         }
+        // Empty between steps (its allocation is kept for the next).
+        self.start.rho.clear();
+        self.start.removed = FluidParticles::default();
         Ok(StepReport {
             dt,
             limiter,
             interactions,
             removed,
         })
+    }
+
+    /// Keeps what [`Simulation::return_to_step_start`] needs ([`StepStart`]).
+    fn keep_step_start(&mut self) {
+        let start = &mut self.start;
+        start.rho.clear();
+        start.rho.par_extend(self.fluid.rho.par_iter());
+        start.removed = FluidParticles::default();
+        start.totals = self.totals;
+    }
+
+    /// The first fluid particle whose rates are not all finite.
+    fn non_finite_rate(&self) -> Option<usize> {
+        let rates = &self.rates.fluid;
+        (0..rates.len())
+            .into_par_iter()
+            .find_first(|&i| !rates[i].0.iter().all(|x| x.is_finite()))
+    }
+
+    fn non_finite_rate_error(&self, i: usize, dt: f64) -> SphError {
+        SphError::Unstable {
+            step: self.steps,
+            time: self.totals.time + dt,
+            particle: self.fluid.id[i],
+            position: self.fluid.pos[i],
+            reason: format!(
+                "a non-finite rate (d rho/dt, d v/dt = {:?})",
+                self.rates.fluid[i].0
+            ),
+        }
+    }
+
+    /// Puts the fluid, the walls and the totals back at the start of a
+    /// failed step ([`StepStart`]), keeps the failing state for output, and
+    /// evaluates the rates at the start again so that the simulation is
+    /// whole: it can be saved or stepped on. `kicked`: the second half-kick
+    /// was applied (the fluid holds the step's end, not v').
+    fn return_to_step_start(&mut self, dt: f64, error: SphError, kicked: bool) -> SphError {
+        let half = 0.5 * dt;
+        let mut failed = self.fluid.clone();
+        if !kicked {
+            // The end the step would have reached, for output.
+            for (i, (v, r)) in failed.vel.iter_mut().zip(&mut failed.rho).enumerate() {
+                *v += self.rates.acc(i) * half;
+                *r += self.rates.drho(i) * half;
+            }
+        }
+        self.failed = Some(failed);
+        let f = &mut self.fluid;
+        (&mut f.pos, &mut f.vel, &mut f.rho)
+            .into_par_iter()
+            .zip((&self.pred.vel, &self.start.rho, &self.rates.fluid))
+            .for_each(|((x, v, rho), (v_pred, rho_start, rate))| {
+                if kicked {
+                    let [_, ax, ay, az] = rate.0;
+                    *v -= Vec3::new(ax, ay, az) * half;
+                }
+                // v is v' now: x = x_start + dt v', v_pred = v' + dt/2 a_start.
+                *x -= *v * dt;
+                *v -= v_pred - *v;
+                *rho = *rho_start;
+            });
+        let removed = std::mem::take(&mut self.start.removed);
+        self.fluid.append(removed);
+        self.start.rho.clear();
+        for &(i, rho) in self.boundary_undo.iter().rev() {
+            self.boundary.rho[i as usize] = rho;
+        }
+        self.totals = self.start.totals;
+        // The fluid is in the failed step's cell order (and what left is at
+        // the end): the re-sort puts it in its own. Its rates are then
+        // evaluated at that state itself (a zero-length prediction).
+        let n = self.fluid.len();
+        self.rates.zero_fluid(n);
+        // The failed step's surface (the evaluation below finds it anew).
+        self.volume_sums.clear();
+        self.neighbour_grid();
+        self.predict(0.0);
+        if self.params.boundary.sets_wall_density_from_fluid() {
+            self.set_boundary_density_from_fluid();
+        }
+        self.evaluate_rates();
+        error
     }
 
     /// The free-surface density floor ([`crate::free_surface`]), if the
@@ -581,7 +672,7 @@ impl Simulation {
     /// Raises c_s when the rule says the flow has outrun it (eq. 6 with V the
     /// largest speed so far). The raise changes no particle, only the
     /// equation of state: the elastic energy it adds is booked in the ledger.
-    /// Before the step's backup, so that a failed step keeps it.
+    /// Before the step keeps its start (`StepStart`), so that a failed step keeps it.
     fn follow_flow(&mut self, v_max: f64) {
         let old = self.params.eos;
         let Some(c) = self.params.sound_speed_rule.raised(old.sound_speed, v_max) else {
@@ -670,7 +761,9 @@ impl Simulation {
     }
 
     /// Removes fluid outside the domain or inside the sink; returns how many.
-    fn remove_outflow(&mut self) -> usize {
+    /// What it removes is kept as it was at the step's start (`StepStart`),
+    /// from the drift `dt` and the half-kick's rates.
+    fn remove_outflow(&mut self, dt: f64) -> usize {
         // 0: stays, 1: left the domain, 2: absorbed by the sink.
         let fate: Vec<u8> = self
             .fluid
@@ -705,8 +798,20 @@ impl Simulation {
                     _ => {}
                 }
             }
+            let (f, start) = (&self.fluid, &mut self.start);
+            for i in (0..f.len()).filter(|&i| fate[i] != 0) {
+                // As in `return_to_step_start`, from v' = v_start + dt/2 a_start.
+                let v_start = f.vel[i] - self.rates.acc(i) * (0.5 * dt);
+                start.removed.id.push(f.id[i]);
+                start.removed.pos.push(f.pos[i] - f.vel[i] * dt);
+                start.removed.vel.push(v_start);
+                start.removed.rho.push(start.rho[i]);
+                start.removed.mass.push(f.mass[i]);
+            }
             let keep: Vec<bool> = fate.iter().map(|f| *f == 0).collect();
             self.fluid.retain(&keep);
+            let mut k = keep.iter();
+            self.start.rho.retain(|_| *k.next().unwrap());
             let mut k = keep.iter();
             self.rates.fluid.retain(|_| *k.next().unwrap());
             if !self.volume_sums.is_empty() {
@@ -725,6 +830,10 @@ impl Simulation {
         let (vectors, scalars) = (&mut self.pred.vel, &mut self.pred.rho);
         self.fluid.permute(&order, vectors, scalars);
         gather_lanes(&mut self.rates.fluid, &order, scalars);
+        // Only within a step (`StepStart`); empty otherwise.
+        if !self.start.rho.is_empty() {
+            gather(&mut self.start.rho, &order, scalars);
+        }
         if !self.volume_sums.is_empty() {
             gather(&mut self.volume_sums, &order, scalars);
         }
@@ -1172,9 +1281,26 @@ mod tests {
         assert_eq!(p1.pressure, p0.pressure);
     }
 
+    /// `now` is `before` to rounding, particle by particle (by id, in any
+    /// order): positions to 1e-15 m in a 0.4 m tank, velocities to 1e-14
+    /// m/s, densities exactly.
+    fn assert_same_state(now: &FluidParticles, before: &FluidParticles) {
+        assert_eq!(now.len(), before.len());
+        let index: std::collections::HashMap<u64, usize> =
+            now.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        for (j, id) in before.id.iter().enumerate() {
+            let i = index[id];
+            assert!((now.pos[i] - before.pos[j]).norm() < 1e-15, "particle {id}");
+            assert!((now.vel[i] - before.vel[j]).norm() < 1e-14, "particle {id}");
+            assert_eq!(now.rho[i], before.rho[j], "particle {id}");
+            assert_eq!(now.mass[i], before.mass[j], "particle {id}");
+        }
+    }
+
     /// A step that leaves the density band puts the state back as it was
-    /// before the step, bit for bit, keeps the failing state for output, and
-    /// leaves a simulation that steps on (here with the band widened).
+    /// before the step (to rounding, without a copy), keeps the failing
+    /// state for output, and leaves a simulation that steps on (here with
+    /// the band widened).
     #[test]
     fn a_failed_step_restores_the_state_and_the_run_can_go_on() {
         // Uniform density: the column compresses at the bottom as it falls.
@@ -1189,10 +1315,7 @@ mod tests {
             if let Err(e) = sim.step(1.0) {
                 failed = Some(e);
                 assert_eq!((sim.time(), sim.steps()), (t, steps));
-                assert_eq!(sim.fluid.pos, before.pos);
-                assert_eq!(sim.fluid.vel, before.vel);
-                assert_eq!(sim.fluid.rho, before.rho);
-                assert_eq!(sim.fluid.id, before.id);
+                assert_same_state(&sim.fluid, &before);
                 assert_eq!(sim.boundary.rho, walls);
                 break;
             }
@@ -1215,6 +1338,59 @@ mod tests {
                 .all(|r| r.0.iter().all(|x| x.is_finite()))
         );
         assert!((sim.mass_now() - sim.mass_initial()).abs() < 1e-12 * sim.mass_initial());
+    }
+
+    /// Rates that are not finite fail the step before its second kick, and
+    /// the state still goes back: here one particle's density is NaN, so
+    /// its pressure and every neighbour's rates are.
+    #[test]
+    fn a_step_with_non_finite_rates_goes_back_before_its_second_kick() {
+        let mut sim = collapsing_block(test_params(BLOCK_DX));
+        for _ in 0..10 {
+            sim.step(1.0).unwrap();
+        }
+        let poisoned = 40;
+        sim.fluid.rho[poisoned] = f64::NAN;
+        let before = sim.fluid.clone();
+        let err = sim.step(1.0).unwrap_err();
+        assert!(err.to_string().contains("non-finite rate"), "{err}");
+        let mut now = sim.fluid.clone();
+        let mut was = before.clone();
+        let id = before.id[poisoned];
+        for f in [&mut now, &mut was] {
+            let i = f.id.iter().position(|&j| j == id).unwrap();
+            f.rho[i] = 0.0;
+        }
+        assert_same_state(&now, &was);
+        assert!(sim.take_failed_state().is_some());
+    }
+
+    /// A failed step gives back what its outflow took: the particles, and
+    /// the sink's count and mass.
+    #[test]
+    fn a_failed_step_gives_back_what_its_outflow_removed() {
+        // The bottom layer (z = dx/2) starts inside the sink, and the band
+        // is so narrow that the first step fails.
+        let mut sim = collapsing_block(SchemeParams {
+            density_band: (1.0 - 1e-12, 1.0 + 1e-12),
+            ..test_params(BLOCK_DX)
+        });
+        sim.set_sink(Arc::new(Below(0.5 * BLOCK_DX + 1e-6)));
+        let before = sim.fluid.clone();
+        let err = sim.step(1.0).unwrap_err();
+        assert!(matches!(err, SphError::Unstable { .. }), "{err}");
+        assert_eq!((sim.particles_sink(), sim.mass_sink()), (0, 0.0));
+        assert_same_state(&sim.fluid, &before);
+        let failed = sim.take_failed_state().unwrap();
+        assert_eq!(
+            failed.len() + 16,
+            before.len(),
+            "the failed state has what stayed"
+        );
+        // Stepped on with a sane band, the sink takes the layer again.
+        sim.params.density_band = (0.8, 1.25);
+        sim.step(1.0).unwrap();
+        assert_eq!(sim.particles_sink(), 16);
     }
 
     /// Boundary out of the fluid's reach takes no part in a step: a run with
