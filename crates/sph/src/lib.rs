@@ -53,6 +53,7 @@ pub mod neighbour_grid;
 pub mod params;
 pub mod particles;
 pub mod reduce;
+mod scatter;
 pub mod setup;
 pub mod simd;
 pub mod simulation;

@@ -37,6 +37,7 @@ use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather, gather_lanes};
 use crate::reduce::{max_by, sum_by};
+use crate::scatter::{set_at, update_at};
 use crate::simd::F64x4;
 use crate::time_step::{Limiter, stable_dt};
 use rayon::prelude::*;
@@ -743,12 +744,11 @@ impl Simulation {
         // Boundary densities below rho0 would pull fluid onto the wall; clamp
         // them as DualSPHysics does for its dynamic boundaries. Only the rated
         // boundary has a rate; every other density stays as it is.
-        for &i in &self.rates.rated_boundary {
-            let i = i as usize;
-            let r = &mut self.boundary.rho[i];
-            self.boundary_undo.push((i as u32, *r));
-            *r = (*r + self.rates.drho_boundary[i] * half).max(rho0);
-        }
+        let (rated, drho) = (&self.rates.rated_boundary, &self.rates.drho_boundary);
+        let rho = &mut self.boundary.rho;
+        self.boundary_undo
+            .par_extend(rated.par_iter().map(|&i| (i, rho[i as usize])));
+        update_at(rated, rho, |i, r| (r + drho[i] * half).max(rho0));
     }
 
     fn drift(&mut self, dt: f64) {
@@ -869,12 +869,16 @@ impl Simulation {
             return;
         }
         // Only the active boundary is read by the pair loops.
-        for &i in &self.grid.active_boundary {
-            let i = i as usize;
-            let r = (self.boundary.rho[i] + self.rates.drho_boundary[i] * half).max(eos.rho0);
-            self.pred.rho_boundary[i] = r;
-            self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
-        }
+        let (rho, drho) = (&self.boundary.rho, &self.rates.drho_boundary);
+        set_at(
+            &self.grid.active_boundary,
+            &mut self.pred.rho_boundary,
+            &mut self.pred.p_over_rho2_boundary,
+            |i| {
+                let r = (rho[i] + drho[i] * half).max(eos.rho0);
+                (r, eos.pressure(r) / (r * r))
+            },
+        );
     }
 
     /// Sets the active boundary's density (and its predicted density and
@@ -935,9 +939,7 @@ impl Simulation {
         // ones back to zero first (the rest are zero).
         let t = Instant::now();
         let rates = &mut self.rates;
-        for &i in &rates.rated_boundary {
-            rates.drho_boundary[i as usize] = 0.0;
-        }
+        update_at(&rates.rated_boundary, &mut rates.drho_boundary, |_, _| 0.0);
         rates.rated_boundary.clear();
         rates
             .rated_boundary
