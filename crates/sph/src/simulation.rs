@@ -36,7 +36,7 @@ use crate::momentum::{ForcePower, MomentumTerms, Tension};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
 use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather, gather_lanes};
-use crate::reduce::{max_by, sum_by};
+use crate::reduce::{first_where, max_by, sum_by};
 use crate::scatter::{set_at, update_at};
 use crate::simd::F64x4;
 use crate::time_step::{Limiter, stable_dt};
@@ -549,9 +549,7 @@ impl Simulation {
     /// The first fluid particle whose rates are not all finite.
     fn non_finite_rate(&self) -> Option<usize> {
         let rates = &self.rates.fluid;
-        (0..rates.len())
-            .into_par_iter()
-            .find_first(|&i| !rates[i].0.iter().all(|x| x.is_finite()))
+        first_where(rates.len(), |i| !rates[i].0.iter().all(|x| x.is_finite()))
     }
 
     fn non_finite_rate_error(&self, i: usize, dt: f64) -> SphError {
@@ -1037,7 +1035,7 @@ impl Simulation {
         let (lo, hi) = self.params.density_band;
         let rho0 = self.params.eos.rho0;
         let f = &self.fluid;
-        let bad = (0..f.len()).into_par_iter().find_first(|&i| {
+        let bad = first_where(f.len(), |i| {
             let r = f.rho[i] / rho0;
             !(f.pos[i].iter().all(|x| x.is_finite())
                 && f.vel[i].iter().all(|x| x.is_finite())
