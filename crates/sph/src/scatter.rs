@@ -33,29 +33,28 @@ impl AscendingChunks {
         Self { chunks }
     }
 
-    /// `data` cut at the chunks' first indices: part k starts at chunk k's
-    /// first index (the first part at 0) and ends where part k + 1 starts.
+    /// `data` cut at the chunks' first indices: part k is
+    /// `data[first_k..first_{k+1}]` (the last to the end); what lies before
+    /// the first chunk's first index is no part.
     pub fn split<'a, T>(&self, data: &'a mut [T]) -> Vec<&'a mut [T]> {
         let mut parts = Vec::with_capacity(self.chunks.len());
-        let mut rest = data;
-        let mut at = 0;
-        for (k, _) in self.chunks.iter().enumerate() {
-            let end = self.chunks.get(k + 1).map_or(usize::MAX, |c| c.1);
-            let (part, tail) = rest.split_at_mut(end.min(at + rest.len()) - at);
+        let Some(&(_, first)) = self.chunks.first() else {
+            return parts;
+        };
+        let mut rest = &mut data[first..];
+        for (k, &(_, start)) in self.chunks.iter().enumerate() {
+            let end = self.chunks.get(k + 1).map_or(start + rest.len(), |c| c.1);
+            let (part, tail) = rest.split_at_mut(end - start);
             parts.push(part);
             rest = tail;
-            at = end;
         }
         parts
     }
 
-    /// Each chunk with its list positions and the offset of its parts: index
-    /// i of the chunk is element i - offset of each part [`Self::split`] gave.
+    /// Each chunk's positions in the list and its first index: index i of
+    /// the chunk is element i - first of its part from [`Self::split`].
     pub fn ranges(&self) -> impl IndexedParallelIterator<Item = (Range<usize>, usize)> + '_ {
-        self.chunks
-            .par_iter()
-            .enumerate()
-            .map(|(k, (list, _))| (list.clone(), if k == 0 { 0 } else { self.chunks[k].1 }))
+        self.chunks.par_iter().cloned()
     }
 }
 
