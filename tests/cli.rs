@@ -118,6 +118,13 @@ fn out_of_range_values_name_the_field_and_the_range() {
         let named = set.replacen('=', " = ", 1);
         assert!(err.contains(&named) && err.contains(range), "{set}: {err}");
     }
+    let bulk = r#"fluid.sound_speed={"from_bulk_flow": 0.05}"#;
+    let (code, err) = run_into(&case, &out, &["--set", bulk]);
+    assert_eq!(code, 2, "{bulk}");
+    assert!(
+        err.contains("fluid.sound_speed = from_bulk_flow(0.05)") && err.contains("from 0 to 0.01"),
+        "{bulk}: {err}"
+    );
     let (code, err) = stderr_of(&["run", case.to_str().unwrap(), "--set", "output.nope=1"]);
     assert_eq!(code, 2);
     assert!(err.contains("nope"), "{err}");

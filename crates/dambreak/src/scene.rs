@@ -90,6 +90,7 @@ pub fn sound_speed(
         } else {
             let name = match case.fluid.sound_speed {
                 SoundSpeed::FromFlow => "from_flow",
+                SoundSpeed::FromBulkFlow(_) => "from_bulk_flow(fraction)",
                 SoundSpeed::DropHeight(_) => "drop_height(H)",
                 _ => "auto",
             };
@@ -106,6 +107,10 @@ pub fn sound_speed(
         SoundSpeed::Value(c) => Ok(fixed(c)),
         SoundSpeed::FromFlow => {
             free_fall(deepest_water).map(|c| (c, SoundSpeedRule::SEED_FOLLOW_FLOW))
+        }
+        SoundSpeed::FromBulkFlow(fastest_ignored) => {
+            let rule = SoundSpeedRule::bulk_flow(fastest_ignored);
+            free_fall(deepest_water).map(|c| (c, rule))
         }
     }
 }

@@ -202,6 +202,12 @@ pub enum SoundSpeed {
     /// pressure then compresses it by at most 0.5 %), and is raised to 11 V
     /// whenever 10 V exceeds it; never lowered.
     FromFlow,
+    /// As `from_flow`, with V the speed of the bulk of the flow: the largest
+    /// once the given fraction of the fluid, its fastest particles, is left
+    /// out (at most 0.01). A dam break flings a few drops ahead of the flow
+    /// that outrun it by half again; `from_bulk_flow(0.001)` keeps them from
+    /// setting c_s, and so the time step, for the whole run.
+    FromBulkFlow(f64),
 }
 
 /// Numerical scheme; unset fields come from the preset.
@@ -754,6 +760,18 @@ impl Case {
             SoundSpeed::Value(v) => positive("fluid.sound_speed", v)?,
             SoundSpeed::Velocity(v) => positive("fluid.sound_speed", v)?,
             SoundSpeed::DropHeight(v) => positive("fluid.sound_speed", v)?,
+            SoundSpeed::FromBulkFlow(f) => {
+                let most = dambreak_sph::SoundSpeedRule::MAX_FASTEST_IGNORED;
+                if !(0.0..=most).contains(&f) {
+                    return bad(
+                        "fluid.sound_speed",
+                        format!("from_bulk_flow({f})"),
+                        &format!(
+                            "from_bulk_flow(fraction) with a fraction from 0 to {most} of the fluid"
+                        ),
+                    );
+                }
+            }
         }
         let s = &self.scheme;
         fields.optional_in(

@@ -60,27 +60,59 @@ pub enum SoundSpeedRule {
     /// c_s stays as the case set it.
     #[default]
     Fixed,
-    /// Whenever `factor` times the largest fluid speed exceeds c_s, c_s is
+    /// Whenever `factor` times the flow's speed V exceeds c_s, c_s is
     /// raised to `headroom` times that (so that it is raised a few times in a
     /// run, not every step); it is never lowered. The case's c_s is the floor.
-    FollowFlow { factor: f64, headroom: f64 },
+    ///
+    /// V is the largest fluid speed once the fastest `fastest_ignored` of
+    /// the fluid particles (a fraction, 0 for none) are left out: the speed
+    /// of the flow, not of the few drops a dam break flings ahead of it
+    /// (README, Malpasset: a dozen particles in 48,000 run at 30-42 m/s
+    /// while the thousandth fastest never passes 25 m/s).
+    FollowFlow {
+        factor: f64,
+        headroom: f64,
+        #[serde(default)]
+        fastest_ignored: f64,
+    },
 }
 
 impl SoundSpeedRule {
-    /// Eq. (6)'s c_s = 10 V, raised by 10 % at a time.
-    pub const SEED_FOLLOW_FLOW: SoundSpeedRule = SoundSpeedRule::FollowFlow {
-        factor: 10.0,
-        headroom: 1.1,
-    };
+    /// Eq. (6)'s c_s = 10 V with V the largest speed, raised by 10 % at a time.
+    pub const SEED_FOLLOW_FLOW: SoundSpeedRule = SoundSpeedRule::bulk_flow(0.0);
 
-    /// The raised c_s for the largest fluid speed `v_max`, or `None` while `c`
-    /// is fast enough.
-    pub fn raised(&self, c: f64, v_max: f64) -> Option<f64> {
+    /// The seed's rule with V the bulk of the flow's speed: the largest once
+    /// the fastest `fastest_ignored` of the fluid are left out.
+    pub const fn bulk_flow(fastest_ignored: f64) -> Self {
+        SoundSpeedRule::FollowFlow {
+            factor: 10.0,
+            headroom: 1.1,
+            fastest_ignored,
+        }
+    }
+
+    /// The most of the fluid a rule may leave out of V: beyond a percent
+    /// they are no longer a few drops but part of the flow.
+    pub const MAX_FASTEST_IGNORED: f64 = 0.01;
+
+    /// How many of `n` fluid particles are left out of V (the fastest).
+    pub fn ignored(&self, n: usize) -> usize {
+        match *self {
+            SoundSpeedRule::Fixed => 0,
+            SoundSpeedRule::FollowFlow {
+                fastest_ignored, ..
+            } => (fastest_ignored * n as f64).floor() as usize,
+        }
+    }
+
+    /// The raised c_s for the flow's speed `v` (the largest speed, less the
+    /// [`SoundSpeedRule::ignored`] fastest), or `None` while `c` is fast enough.
+    pub fn raised(&self, c: f64, v: f64) -> Option<f64> {
         match *self {
             SoundSpeedRule::Fixed => None,
-            SoundSpeedRule::FollowFlow { factor, headroom } => {
-                (factor * v_max > c).then_some(factor * v_max * headroom)
-            }
+            SoundSpeedRule::FollowFlow {
+                factor, headroom, ..
+            } => (factor * v > c).then_some(factor * v * headroom),
         }
     }
 
@@ -88,7 +120,11 @@ impl SoundSpeedRule {
     pub fn validate(&self) -> Result<(), String> {
         match *self {
             SoundSpeedRule::Fixed => Ok(()),
-            SoundSpeedRule::FollowFlow { factor, headroom } => {
+            SoundSpeedRule::FollowFlow {
+                factor,
+                headroom,
+                fastest_ignored,
+            } => {
                 if !(factor.is_finite() && factor >= 1.0) {
                     Err(format!(
                         "sound speed factor = {factor}, expected a finite value >= 1 (c_s = factor V)"
@@ -96,6 +132,11 @@ impl SoundSpeedRule {
                 } else if !(headroom.is_finite() && headroom >= 1.0) {
                     Err(format!(
                         "sound speed headroom = {headroom}, expected a finite value >= 1"
+                    ))
+                } else if !(0.0..=Self::MAX_FASTEST_IGNORED).contains(&fastest_ignored) {
+                    Err(format!(
+                        "fastest particles left out of V = {fastest_ignored}, expected a fraction from 0 to {}",
+                        Self::MAX_FASTEST_IGNORED
                     ))
                 } else {
                     Ok(())
@@ -139,7 +180,28 @@ mod tests {
         let bad = SoundSpeedRule::FollowFlow {
             factor: 10.0,
             headroom: 0.9,
+            fastest_ignored: 0.0,
         };
         assert!(bad.validate().unwrap_err().contains("headroom"));
+    }
+
+    #[test]
+    fn the_bulk_flow_rule_leaves_out_a_whole_number_of_the_fastest() {
+        let rule = SoundSpeedRule::bulk_flow(0.001);
+        assert_eq!(rule.ignored(999), 0);
+        assert_eq!(rule.ignored(1000), 1);
+        assert_eq!(rule.ignored(47_904), 47);
+        assert_eq!(SoundSpeedRule::SEED_FOLLOW_FLOW.ignored(47_904), 0);
+        assert_eq!(SoundSpeedRule::Fixed.ignored(47_904), 0);
+        // It raises c_s as the seed's rule does, for the speed it is given.
+        assert_eq!(
+            rule.raised(100.0, 12.0),
+            SoundSpeedRule::SEED_FOLLOW_FLOW.raised(100.0, 12.0)
+        );
+        assert!(rule.validate().is_ok());
+        for wrong in [-0.001, 0.02, f64::NAN] {
+            let err = SoundSpeedRule::bulk_flow(wrong).validate().unwrap_err();
+            assert!(err.contains("left out of V"), "{err}");
+        }
     }
 }

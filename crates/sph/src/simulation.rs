@@ -673,8 +673,14 @@ impl Simulation {
     /// equation of state: the elastic energy it adds is booked in the ledger.
     /// Before the step keeps its start (`StepStart`), so that a failed step keeps it.
     fn follow_flow(&mut self, v_max: f64) {
-        let old = self.params.eos;
-        let Some(c) = self.params.sound_speed_rule.raised(old.sound_speed, v_max) else {
+        let (old, rule) = (self.params.eos, self.params.sound_speed_rule);
+        // The flow's speed is at most the largest: only when that one calls
+        // for a raise is the flow's own looked for.
+        if rule.raised(old.sound_speed, v_max).is_none() {
+            return;
+        }
+        let v_flow = self.flow_speed(rule.ignored(self.fluid.len()), v_max);
+        let Some(c) = rule.raised(old.sound_speed, v_flow) else {
             return;
         };
         let elastic_before = self.elastic_energy_state();
@@ -685,6 +691,7 @@ impl Simulation {
         tracing::debug!(
             time = self.totals.time,
             v_max,
+            v_flow,
             c_s_before = old.sound_speed,
             c_s = c,
             "raised the speed of sound to follow the flow"
@@ -1202,6 +1209,19 @@ impl Simulation {
     pub fn max_speed(&self) -> f64 {
         max_by(self.fluid.len(), |i| self.fluid.vel[i].norm())
     }
+
+    /// The largest fluid speed once the `ignored` fastest particles are left
+    /// out (`v_max` itself when none are).
+    fn flow_speed(&self, ignored: usize, v_max: f64) -> f64 {
+        let n = self.fluid.len();
+        if ignored == 0 || ignored >= n {
+            return v_max;
+        }
+        let mut speeds: Vec<f64> = self.fluid.vel.par_iter().map(|v| v.norm()).collect();
+        // The (ignored + 1)-th largest: the same value whatever the order.
+        let (_, v, _) = speeds.select_nth_unstable_by(ignored, |a, b| b.total_cmp(a));
+        *v
+    }
 }
 
 #[cfg(test)]
@@ -1641,6 +1661,45 @@ mod tests {
         });
         again.restore(sim.state()).unwrap();
         assert_eq!(again.params().eos, sim.params().eos);
+    }
+
+    /// A layer of 400 particles at 1 m/s with three drops flung ahead at
+    /// 5 m/s: following the largest speed, c_s goes to 11 x 5 m/s; leaving
+    /// out the fastest 1 % (4 particles), to 11 x 1 m/s, the bulk's; leaving
+    /// out 0.5 % (2), the third drop still sets it.
+    #[test]
+    fn a_sound_speed_that_follows_the_bulk_flow_leaves_out_its_fastest_drops() {
+        let c_after = |rule: crate::SoundSpeedRule| {
+            let dx = 0.05;
+            let mut fluid = FluidParticles::default();
+            let layer = setup::lattice_box(Vec3::zeros(), Vec3::new(0.5, 0.5, 0.2), dx);
+            fluid.push_lattice(&layer, dx, |_| 1000.0);
+            assert_eq!(fluid.len(), 400);
+            let domain = Domain {
+                min: Vec3::new(-1.0, -1.0, -1.0),
+                max: Vec3::new(2.0, 2.0, 2.0),
+            };
+            let params = SchemeParams {
+                eos: Tait::new(1000.0, 8.0, 7),
+                sound_speed_rule: rule,
+                ..test_params(dx)
+            };
+            let mut sim =
+                Simulation::new(params, fluid, BoundaryParticles::default(), domain, None).unwrap();
+            for (i, v) in sim.fluid.vel.iter_mut().enumerate() {
+                let speed = if [7, 150, 333].contains(&i) { 5.0 } else { 1.0 };
+                *v = Vec3::new(speed, 0.0, 0.0);
+            }
+            sim.step(1.0).unwrap();
+            sim.params().eos.sound_speed
+        };
+        let close = |c: f64, expected: f64| (c - expected).abs() < 1e-12 * expected;
+        let largest = c_after(crate::SoundSpeedRule::SEED_FOLLOW_FLOW);
+        assert!(close(largest, 55.0), "{largest}");
+        let bulk = c_after(crate::SoundSpeedRule::bulk_flow(0.01));
+        assert!(close(bulk, 11.0), "{bulk}");
+        let third_drop = c_after(crate::SoundSpeedRule::bulk_flow(0.005));
+        assert!(close(third_drop, 55.0), "{third_drop}");
     }
 
     /// A falling block passes into a sink: its mass is counted there, not lost.
