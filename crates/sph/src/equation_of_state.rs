@@ -67,8 +67,9 @@ pub enum SoundSpeedRule {
     /// V is the largest fluid speed once the fastest `fastest_ignored` of
     /// the fluid particles (a fraction, 0 for none) are left out: the speed
     /// of the flow, not of the few drops a dam break flings ahead of it
-    /// (README, Malpasset: a dozen particles in 48,000 run at 30-42 m/s
-    /// while the thousandth fastest never passes 25 m/s).
+    /// (README, Performance: at Malpasset up to twelve particles in 47,904
+    /// at a time run faster than 30 m/s, while the 48th fastest, the 0.1 %
+    /// mark, never passes 25 m/s).
     FollowFlow {
         factor: f64,
         headroom: f64,
