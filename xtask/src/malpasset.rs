@@ -4,8 +4,9 @@
 //! times of the flood between the transformers A, B and C.
 //!
 //! Full mode runs `cases/malpasset.ron` as it stands: 1500 s of flow at 20 m,
-//! about 10 min wall on 2 cores (588 s on 2026-12-18, with the case's
-//! free-surface floor and bed friction). Set `DAMBREAK_VALIDATE_MALPASSET_UNTIL`
+//! about 7-10 min wall on 2 cores (387 s on 2026-12-18 with c_s from the
+//! bulk of the flow, 457-588 s before it, with the case's free-surface
+//! floor and bed friction). Set `DAMBREAK_VALIDATE_MALPASSET_UNTIL`
 //! (seconds of flow) to run a shorter full-mode check of the same code path;
 //! the report then says the run was cut short, and observations the run has
 //! not reached count as missed.
@@ -197,7 +198,7 @@ pub fn validate(ctx: &Ctx, report: &mut String) -> Result<bool, String> {
             mark(p1_ok),
         ));
         report.push_str(&format!(
-            "The statistics against the field data (P1-P17, S6-S14, transformers) need the whole 1500 s of flow, about 10 min wall: full mode only (`cargo xtask validate --only malpasset`). Here only {QUICK_UNTIL_S} s of flow: the wave has not reached anything further down the valley.\n\n"
+            "The statistics against the field data (P1-P17, S6-S14, transformers) need the whole 1500 s of flow, about 7-10 min wall: full mode only (`cargo xtask validate --only malpasset`). Here only {QUICK_UNTIL_S} s of flow: the wave has not reached anything further down the valley.\n\n"
         ));
         return Ok(mass_ok && arrival_ok && p1_ok);
     }
