@@ -679,7 +679,22 @@ impl Simulation {
         if rule.raised(old.sound_speed, v_max).is_none() {
             return;
         }
-        let v_flow = self.flow_speed(rule.ignored(self.fluid.len()), v_max);
+        let ignored = rule.ignored(self.fluid.len());
+        // The flow's speed calls for a raise exactly when more than the
+        // ignored particles do: counted, so that the selection below runs
+        // only for a raise (while a few drops outrun c_s / 10, every step
+        // gets here).
+        if ignored > 0 {
+            let (c, vel) = (old.sound_speed, &self.fluid.vel);
+            let calling = vel
+                .par_iter()
+                .filter(|v| rule.raised(c, v.norm()).is_some())
+                .count();
+            if calling <= ignored {
+                return;
+            }
+        }
+        let v_flow = self.flow_speed(ignored, v_max);
         let Some(c) = rule.raised(old.sound_speed, v_flow) else {
             return;
         };
