@@ -27,7 +27,7 @@
 
 use crate::equation_of_state::Tait;
 use crate::particles::Vec3;
-use crate::simd::{Real, splat3};
+use crate::simd::{Real, powi_inline, splat3};
 use nalgebra::Vector3;
 
 /// Constants of the diffusion term for one run.
@@ -119,48 +119,9 @@ impl DensityDiffusion {
     }
 }
 
-/// x^n by the same square-and-multiply sequence as `f64::powi` (the
-/// compiler's `__powidf2`: the result is bit for bit the same), but inlined:
-/// with the exponent a run-time value, `powi` is a function call in the
-/// innermost pair loop. The exponent is the same for every lane, so the
-/// loop's branches are too.
-#[inline(always)]
-fn powi_inline<R: Real>(mut x: R, n: i32) -> R {
-    let mut bits = n.unsigned_abs();
-    let mut product = R::splat(1.0);
-    loop {
-        if bits & 1 != 0 {
-            product *= x;
-        }
-        bits >>= 1;
-        if bits == 0 {
-            break;
-        }
-        x *= x;
-    }
-    if n < 0 {
-        R::splat(1.0) / product
-    } else {
-        product
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn powi_inline_is_powi_bit_for_bit() {
-        let mut x = 0.9f64;
-        for _ in 0..2000 {
-            // 0.9 .. 1.1, where the densities live, and beyond.
-            x = 0.5 + (x * 7919.0).fract() * 1.5;
-            for n in -9..=9 {
-                let n = std::hint::black_box(n);
-                assert_eq!(powi_inline(x, n).to_bits(), x.powi(n).to_bits(), "{x}^{n}");
-            }
-        }
-    }
 
     /// `pair_both` is `pair` seen from each particle, bit for bit.
     #[test]

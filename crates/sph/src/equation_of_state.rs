@@ -4,6 +4,8 @@
 //! is the characteristic (largest) flow speed; c_s = 10 V keeps density
 //! variations near 1 %, so the fluid behaves as incompressible.
 
+use crate::simd::powi_inline;
+
 /// The Tait equation of state for one fluid.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tait {
@@ -38,10 +40,17 @@ impl Tait {
         (2.0 * g * height).sqrt()
     }
 
-    /// Pressure from density, eq. (5).
+    /// Pressure from density, eq. (5). gamma = 7 (water) is unrolled at
+    /// compile time: `powi` with a run-time exponent is a library call per
+    /// particle and step. The same multiplications, so the same bits.
     #[inline(always)]
     pub fn pressure(&self, rho: f64) -> f64 {
-        self.p0 * ((rho / self.rho0).powi(self.gamma) - 1.0)
+        let ratio = rho / self.rho0;
+        let power = match self.gamma {
+            7 => powi_inline(ratio, 7),
+            n => powi_inline(ratio, n),
+        };
+        self.p0 * (power - 1.0)
     }
 
     /// Density that gives pressure `p`: the inverse of eq. (5).
@@ -158,6 +167,21 @@ mod tests {
             assert!((eos.pressure(eos.density(p)) - p).abs() < 1e-6 * (1.0 + p.abs()));
         }
         assert_eq!(eos.pressure(1000.0), 0.0);
+    }
+
+    #[test]
+    fn the_unrolled_power_is_powi_bit_for_bit() {
+        for gamma in [7, 1, 3] {
+            let eos = Tait::new(1000.0, 33.0, gamma);
+            for k in 0..2000 {
+                let rho = 800.0 + 0.225 * k as f64 + 1e-3 * (k as f64).sin();
+                // A run-time exponent, as the field was: a constant one
+                // lets the compiler group the product differently.
+                let n = std::hint::black_box(gamma);
+                let powi = eos.p0 * ((rho / eos.rho0).powi(n) - 1.0);
+                assert_eq!(eos.pressure(rho).to_bits(), powi.to_bits(), "{rho}^{gamma}");
+            }
+        }
     }
 
     #[test]

@@ -91,12 +91,20 @@ impl FluidParticles {
     }
 }
 
+/// Below this many particles a gather runs on one thread: it is a copy of
+/// a few hundred kilobytes, shorter than waking the other threads for it.
+pub(crate) const PARALLEL_GATHER_MIN: usize = 1 << 15;
+
 /// `v` reordered by `order` (new index i takes old index order[i]), built in
 /// `scratch`'s allocation; `scratch` is left holding `v`'s old one.
 pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], scratch: &mut Vec<T>) {
     use rayon::prelude::*;
     scratch.clear();
-    scratch.par_extend(order.par_iter().map(|&i| v[i as usize]));
+    if order.len() < PARALLEL_GATHER_MIN {
+        scratch.extend(order.iter().map(|&i| v[i as usize]));
+    } else {
+        scratch.par_extend(order.par_iter().map(|&i| v[i as usize]));
+    }
     std::mem::swap(v, scratch);
 }
 
@@ -104,6 +112,16 @@ pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], scrat
 /// time through `scratch`, so that no second array of records is needed.
 pub(crate) fn gather_lanes(v: &mut [F64x4], order: &[u32], scratch: &mut Vec<f64>) {
     use rayon::prelude::*;
+    if order.len() < PARALLEL_GATHER_MIN {
+        for lane in 0..4 {
+            scratch.clear();
+            scratch.extend(order.iter().map(|&i| v[i as usize].0[lane]));
+            for (r, &x) in v.iter_mut().zip(scratch.iter()) {
+                r.0[lane] = x;
+            }
+        }
+        return;
+    }
     for lane in 0..4 {
         scratch.clear();
         scratch.par_extend(order.par_iter().map(|&i| v[i as usize].0[lane]));
@@ -168,6 +186,53 @@ impl BoundaryParticles {
         self.mass = order.iter().map(|&i| self.mass[i as usize]).collect();
         if !self.ghost.is_empty() {
             self.ghost = order.iter().map(|&i| self.ghost[i as usize]).collect();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Either side of [`PARALLEL_GATHER_MIN`], one thread or several, a
+    /// gather puts old element `order[i]` at `i`.
+    #[test]
+    fn a_gather_is_the_same_on_either_side_of_the_parallel_threshold() {
+        for n in [
+            0,
+            1,
+            1000,
+            PARALLEL_GATHER_MIN - 1,
+            PARALLEL_GATHER_MIN,
+            3 * PARALLEL_GATHER_MIN,
+        ] {
+            // A permutation that keeps runs in order, as a re-sort does.
+            let order: Vec<u32> = (0..n as u32)
+                .map(|i| (i * 7 + 3) % n.max(1) as u32)
+                .collect();
+            let order = if n % 7 == 0 {
+                (0..n as u32).rev().collect()
+            } else {
+                order
+            };
+            let values: Vec<f64> = (0..n).map(|i| i as f64 * 0.5).collect();
+            let mut v = values.clone();
+            gather(&mut v, &order, &mut Vec::new());
+            assert!(
+                v.iter().zip(&order).all(|(&x, &i)| x == values[i as usize]),
+                "{n}"
+            );
+            let records: Vec<F64x4> = (0..n)
+                .map(|i| F64x4([i as f64, -(i as f64), 2.0 * i as f64, 1.0]))
+                .collect();
+            let mut r = records.clone();
+            gather_lanes(&mut r, &order, &mut Vec::new());
+            assert!(
+                r.iter()
+                    .zip(&order)
+                    .all(|(x, &i)| *x == records[i as usize]),
+                "{n}"
+            );
         }
     }
 }
