@@ -206,15 +206,10 @@ mod tests {
             PARALLEL_GATHER_MIN,
             3 * PARALLEL_GATHER_MIN,
         ] {
-            // A permutation that keeps runs in order, as a re-sort does.
-            let order: Vec<u32> = (0..n as u32)
-                .map(|i| (i * 7 + 3) % n.max(1) as u32)
+            // A permutation of 0..n: a stride prime to every n here.
+            let order: Vec<u32> = (0..n as u64)
+                .map(|i| ((i * 65537 + 3) % n.max(1) as u64) as u32)
                 .collect();
-            let order = if n % 7 == 0 {
-                (0..n as u32).rev().collect()
-            } else {
-                order
-            };
             let values: Vec<f64> = (0..n).map(|i| i as f64 * 0.5).collect();
             let mut v = values.clone();
             gather(&mut v, &order, &mut Vec::new());

@@ -167,8 +167,8 @@ pub fn splat3<R: Real>(v: &Vector3<f64>) -> Vector3<R> {
 /// x^n by the same square-and-multiply sequence as `f64::powi` (the
 /// compiler's `__powidf2`: the result is bit for bit the same), but inlined:
 /// with the exponent a run-time value, `powi` is a function call in the
-/// innermost pair loop (and in the equation of state, per particle). The exponent is the same for every lane, so the
-/// loop's branches are too.
+/// innermost pair loop (and in the equation of state, per particle). The
+/// exponent is the same for every lane, so the loop's branches are too.
 #[inline(always)]
 pub fn powi_inline<R: Real>(mut x: R, n: i32) -> R {
     let mut bits = n.unsigned_abs();
