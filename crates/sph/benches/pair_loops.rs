@@ -13,6 +13,7 @@ use dambreak_sph::interaction::{PairSets, SetView};
 use dambreak_sph::kernel::CubicSpline;
 use dambreak_sph::momentum::MomentumTerms;
 use dambreak_sph::neighbour_grid::{CellLattice, NeighbourGrid};
+use dambreak_sph::predicted_state::{Densities, PredictedDensity, Vec3f};
 use dambreak_sph::*;
 use std::hint::black_box;
 
@@ -98,30 +99,34 @@ fn force_loop(c: &mut Criterion) {
             .iter()
             .map(|p| setup::hydrostatic_density(&eos, G, 0.4 - p.z))
             .collect();
-        let p_over_rho2: Vec<f64> = rho.iter().map(|&r| eos.pressure(r) / (r * r)).collect();
+        // Stored as the simulation stores its predicted state (f32).
+        let stored: Vec<PredictedDensity> = (rho.iter())
+            .map(|&r| PredictedDensity::new(r, 1000.0, eos.pressure(r) / (r * r)))
+            .collect();
         let (vel, mass) = (
-            vec![Vec3::zeros(); pos.len()],
+            vec![Vec3f::zeros(); pos.len()],
             vec![1000.0 * dx.powi(3); pos.len()],
         );
-        let wall_rho = vec![1000.0; walls.len()];
+        let wall_rho = vec![PredictedDensity::new(1000.0, 1000.0, 0.0); walls.len()];
         let wall_mass = vec![1000.0 * dx.powi(3); walls.len()];
-        let zeros = vec![0.0; walls.len()];
+        let density = |stored| Densities {
+            stored,
+            rho0: 1000.0,
+        };
         let sets = PairSets {
             kernel: CubicSpline::new(h),
             grid: &grid,
             fluid: SetView {
                 pos: &pos,
                 vel: &vel,
-                rho: &rho,
                 mass: &mass,
-                p_over_rho2: &p_over_rho2,
+                density: density(&stored),
             },
             boundary: SetView {
                 pos: &walls,
                 vel: &[],
-                rho: &wall_rho,
                 mass: &wall_mass,
-                p_over_rho2: &zeros,
+                density: density(&wall_rho),
             },
         };
         let terms = MomentumTerms::new(

@@ -49,6 +49,7 @@
 
 use crate::fluid_rates::SurfaceSums;
 use crate::particles::Vec3;
+use crate::predicted_state::{Vec3f, load_velocity};
 use crate::simd::F64x4;
 
 /// Manning's law with coefficient `manning_n` [s m^(-1/3)] under gravity
@@ -74,12 +75,12 @@ impl BedFriction {
 }
 
 /// Adds the friction to every fluid particle's rates record (d rho / dt,
-/// d v / dt) from its velocity and sums; returns the friction's power,
-/// sum m v . a \[W\].
+/// d v / dt) from its (stored, predicted) velocity and sums; returns the
+/// friction's power, sum m v . a \[W\].
 pub fn add_bed_friction(
     friction: &BedFriction,
     rates: &mut [F64x4],
-    vel: &[Vec3],
+    vel: &[Vec3f],
     mass: &[f64],
     sums: &[F64x4],
 ) -> f64 {
@@ -88,10 +89,11 @@ pub fn add_bed_friction(
         .par_iter_mut()
         .zip(vel.par_iter().zip(mass).zip(sums))
         .map(|(rate, ((v, &m), s))| {
-            let a = friction.acceleration(v, s);
+            let v = load_velocity(v);
+            let a = friction.acceleration(&v, s);
             let r = &mut rate.0;
             (r[1], r[2], r[3]) = (r[1] + a.x, r[2] + a.y, r[3] + a.z);
-            m * a.dot(v)
+            m * a.dot(&v)
         })
         .sum()
 }
@@ -172,7 +174,8 @@ mod tests {
         assert_eq!(friction.acceleration(&v, &aloft), Vec3::zeros());
         // Its power is m v . a, and it is added to the rates.
         let mut rates = vec![F64x4([1.0, 0.0, 0.0, -9.81])];
-        let power = add_bed_friction(&friction, &mut rates, &[v], &[2.0], &[record]);
+        let stored = [crate::predicted_state::store_velocity(&v)];
+        let power = add_bed_friction(&friction, &mut rates, &stored, &[2.0], &[record]);
         assert!((power - 2.0 * a.dot(&v)).abs() < 1e-12 && power < 0.0);
         assert_eq!(rates[0].0, [1.0, a.x, a.y, -9.81 + a.z]);
     }

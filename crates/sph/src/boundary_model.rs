@@ -95,8 +95,8 @@ pub fn extrapolated_boundary_density<K: SmoothingKernel>(
     sets.fold_active_boundary(
         (0.0, 0.0),
         |(pressure, weight), j, r_wf, r2| {
-            let (w, rho) = (k.w(r2.sqrt()), f.rho[j]);
-            *pressure += (f.p_over_rho2[j] * rho * rho + rho * gravity.dot(r_wf)) * w;
+            let (w, rho) = (k.w(r2.sqrt()), f.rho(j));
+            *pressure += (f.p_over_rho2(j) * rho * rho + rho * gravity.dot(r_wf)) * w;
             *weight += w;
         },
         |(pressure, weight)| {
@@ -146,7 +146,7 @@ pub fn modified_dynamic_boundary_density<K: SmoothingKernel>(
             let mut rhs = Vector4::<f64>::zeros();
             for_each_neighbour(&ranges, &g, f.pos, s2, |j, r_gj, r2| {
                 let r = r2.sqrt();
-                let (w, rho) = (k.w(r), f.rho[j]);
+                let (w, rho) = (k.w(r), f.rho(j));
                 let volume = f.mass[j] / rho;
                 let test = Vector4::new(w, 0.0, 0.0, 0.0)
                     + Vector4::new(0.0, r_gj.x, r_gj.y, r_gj.z) * k.grad_factor(r);

@@ -390,11 +390,11 @@ fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
             terms,
             down,
             pos: &f.pos[a],
-            vel: &f.vel[a],
+            vel: f.vel(a),
             mass: f.mass[a],
             state: Particle {
-                rho: f.rho[a],
-                p_over_rho2: f.p_over_rho2[a],
+                rho: f.rho(a),
+                p_over_rho2: f.p_over_rho2(a),
             },
         };
         let mut lanes = RateLanes::default();
@@ -445,7 +445,7 @@ struct ParticleA<'a, K> {
     /// The unit vector along gravity (the plane sums' vertical).
     down: &'a Vec3,
     pos: &'a Vec3,
-    vel: &'a Vec3,
+    vel: Vec3,
     mass: f64,
     state: Particle,
 }
@@ -519,7 +519,7 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         lanes: &mut RateLanes,
         (window, volume): (&mut Window<'_, F64x4, 2>, &mut Option<Window<'_, F64x4, 2>>),
     ) {
-        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
+        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(&self.vel));
         let mu = F64x4::splat(self.terms.viscous_coefficient);
         let mass_a = F64x4::splat(self.mass);
         // The kernel sums' constants, once per particle a.
@@ -534,10 +534,11 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
             let vr = vab.dot(&rab);
             let r = r2.sqrt();
             let grad = self.kernel.grad_factor(r);
+            let (rho, p_over_rho2) = f.density.lanes(j);
             let other = Neighbour {
                 mass: lanes_of(f.mass, j) * g.present,
-                rho: lanes_of(f.rho, j),
-                p_over_rho2: lanes_of(f.p_over_rho2, j),
+                rho,
+                p_over_rho2,
             };
             let stress = match &self.terms.tension {
                 Some(t) if TENSION => {
@@ -599,17 +600,18 @@ impl<K: SmoothingKernel> ParticleA<'_, K> {
         lanes: &mut RateLanes,
         window: &mut Window<'_, f64, 3>,
     ) {
-        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(self.vel));
+        let (a, pa, va) = (self.state.splat(), splat3(self.pos), splat3(&self.vel));
         let mu = F64x4::splat(self.terms.wall_viscous_coefficient);
         let mass_a = F64x4::splat(self.mass);
         batch.for_each_group(len, candidates, w, &pa, |w, g| {
             let (rab, r2, j) = (g.rab, g.r2, g.j);
             let r = r2.sqrt();
             let grad = self.kernel.grad_factor(r);
+            let (rho, p_over_rho2) = w.density.lanes(j);
             let wall = Neighbour {
                 mass: lanes_of(w.mass, j) * g.present,
-                rho: lanes_of(w.rho, j),
-                p_over_rho2: lanes_of(w.p_over_rho2, j),
+                rho,
+                p_over_rho2,
             };
             let vr = va.dot(&rab);
             let drho = continuity::pair_rate(wall.mass, &va, &rab, grad);
@@ -644,6 +646,7 @@ mod tests {
     use crate::momentum::CLEARY_XI_3D;
     use crate::neighbour_grid::tests::pseudo_random_points;
     use crate::neighbour_grid::{CellLattice, NeighbourGrid, cell_of_particle, for_each_neighbour};
+    use crate::predicted_state::{Densities, PredictedDensity, Vec3f, store_velocity};
 
     /// The batched, four-lane pass gives the rates of a plain pair-by-pair
     /// sum (to the rounding of a different order of summation), and counts
@@ -664,29 +667,34 @@ mod tests {
         let order = grid.update_fluid(&fluid_pos);
         let pos: Vec<Vec3> = order.iter().map(|&i| fluid_pos[i as usize]).collect();
         let wave = |p: &Vec3, k: f64| (k * p.x).sin() + (0.7 * k * p.y + p.z).cos();
-        let vel: Vec<Vec3> = pos
+        let vel: Vec<Vec3f> = pos
             .iter()
             .map(|p| Vec3::new(wave(p, 20.0), wave(p, 13.0), 0.5 * wave(p, 31.0)))
+            .map(|v| store_velocity(&v))
             .collect();
-        let rho: Vec<f64> = pos.iter().map(|p| 1000.0 + 5.0 * wave(p, 17.0)).collect();
         let eos = Tait::new(1000.0, 20.0, 7);
-        let p_over_rho2: Vec<f64> = rho.iter().map(|&r| eos.pressure(r) / (r * r)).collect();
-        let mass = vec![1000.0 * dx * dx * dx; pos.len()];
-        let wall_rho: Vec<f64> = walls.iter().map(|p| 1001.0 + wave(p, 11.0)).collect();
-        let wall_p: Vec<f64> = wall_rho
+        let stored = |rho: f64| PredictedDensity::new(rho, 1000.0, eos.pressure(rho) / (rho * rho));
+        let rho: Vec<_> = pos
             .iter()
-            .map(|&r| eos.pressure(r) / (r * r))
+            .map(|p| stored(1000.0 + 5.0 * wave(p, 17.0)))
+            .collect();
+        let mass = vec![1000.0 * dx * dx * dx; pos.len()];
+        let wall_rho: Vec<_> = walls
+            .iter()
+            .map(|p| stored(1001.0 + wave(p, 11.0)))
             .collect();
         let wall_mass = vec![1000.0 * dx * dx * dx; walls.len()];
-        let view = |pos, vel, rho, mass, p_over_rho2| SetView {
+        let view = |pos, vel, stored, mass| SetView {
             pos,
             vel,
-            rho,
             mass,
-            p_over_rho2,
+            density: Densities {
+                stored,
+                rho0: 1000.0,
+            },
         };
-        let fluid = view(&pos, &vel, &rho, &mass, &p_over_rho2);
-        let boundary = view(&walls, &[], &wall_rho, &wall_mass, &wall_p);
+        let fluid = view(&pos, &vel, &rho, &mass);
+        let boundary = view(&walls, &[], &wall_rho, &wall_mass);
         let gravity = Vec3::new(0.0, 0.0, -9.81);
         let terms = MomentumTerms::new(gravity, 1e-3, CLEARY_XI_3D, 0.01 * h * h, 0.5);
         let diffusion = DensityDiffusion::new(0.1, h, &eos, gravity, terms.eta2);
@@ -818,7 +826,7 @@ mod tests {
         let (drho2, acc2) = split_rates(&rates);
         assert_eq!(drho, &drho2[..]);
         assert_eq!(acc, &acc2[..]);
-        let volume: Vec<f64> = (0..n).map(|i| f.mass[i] / f.rho[i]).collect();
+        let volume: Vec<f64> = (0..n).map(|i| f.mass[i] / f.rho(i)).collect();
         let down = terms.gravity.normalize();
         let plain = crate::free_surface::plain_surface_sums(
             &sets.kernel,
@@ -826,7 +834,7 @@ mod tests {
             f.pos,
             &volume,
             b.pos,
-            |w| b.mass[w] / b.rho[w],
+            |w| b.mass[w] / b.rho(w),
             &down,
         );
         let (mut inner, mut outer, mut on_walls) = (0, 0, 0);
@@ -890,27 +898,27 @@ mod tests {
             let cell = cell_of[a] as usize;
             let block = (grid.fluid_cells)
                 .block(&grid.lattice, grid.fluid_cells.coords(&grid.lattice, cell));
-            let (pa, va) = (&f.pos[a], &f.vel[a]);
+            let (pa, va) = (&f.pos[a], &f.vel(a));
             let (mut rate, mut force) = (0.0, Vec3::zeros());
             // The sums' scales: what rounding is relative to.
             let (mut rate_scale, mut force_scale) = (0.0, 0.0);
             let me = Particle {
-                rho: f.rho[a],
-                p_over_rho2: f.p_over_rho2[a],
+                rho: f.rho(a),
+                p_over_rho2: f.p_over_rho2(a),
             };
             let mut pair = |j: usize, set: &SetView<'_>, rab: Vec3, r2: f64, wall: bool| {
                 let grad = k.grad_factor(r2.sqrt());
-                let vab = if wall { *va } else { va - set.vel[j] };
+                let vab = if wall { *va } else { va - set.vel(j) };
                 let mut term = continuity::pair_rate(set.mass[j], &vab, &rab, grad);
                 if let (Some(d), false) = (diffusion, wall) {
-                    term += d.pair(me.rho, set.rho[j], set.mass[j], &rab, r2, grad);
+                    term += d.pair(me.rho, set.rho(j), set.mass[j], &rab, r2, grad);
                 }
                 rate += term;
                 rate_scale += term.abs();
                 let other = Neighbour {
                     mass: set.mass[j],
-                    rho: set.rho[j],
-                    p_over_rho2: set.p_over_rho2[j],
+                    rho: set.rho(j),
+                    p_over_rho2: set.p_over_rho2(j),
                 };
                 let mu = if wall {
                     terms.wall_viscous_coefficient

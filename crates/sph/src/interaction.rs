@@ -5,18 +5,38 @@
 use crate::kernel::SmoothingKernel;
 use crate::neighbour_grid::{NeighbourGrid, for_each_neighbour};
 use crate::particles::Vec3;
+use crate::predicted_state::{Densities, Vec3f, load_velocity};
 use rayon::prelude::*;
 
 /// One particle set as the pair loops see it (velocities and densities are the
-/// predicted ones the rates are evaluated at).
+/// predicted ones the rates are evaluated at, stored in f32:
+/// [`crate::predicted_state`]).
 #[derive(Clone, Copy)]
 pub struct SetView<'a> {
     pub pos: &'a [Vec3],
-    pub vel: &'a [Vec3],
-    pub rho: &'a [f64],
+    /// Empty for walls, which do not move.
+    pub vel: &'a [Vec3f],
     pub mass: &'a [f64],
-    /// P / rho^2 of each particle (momentum only).
-    pub p_over_rho2: &'a [f64],
+    /// Densities and P / rho^2 (the latter for momentum only).
+    pub density: Densities<'a>,
+}
+
+impl SetView<'_> {
+    /// Velocity of particle `j`.
+    #[inline(always)]
+    pub fn vel(&self, j: usize) -> Vec3 {
+        load_velocity(&self.vel[j])
+    }
+    /// Density of particle `j`.
+    #[inline(always)]
+    pub fn rho(&self, j: usize) -> f64 {
+        self.density.rho(j)
+    }
+    /// P / rho^2 of particle `j`.
+    #[inline(always)]
+    pub fn p_over_rho2(&self, j: usize) -> f64 {
+        self.density.p_over_rho2(j)
+    }
 }
 
 /// Fluid, boundary, their neighbour grid and the kernel.

@@ -52,6 +52,7 @@ pub mod neighbour_batch;
 pub mod neighbour_grid;
 pub mod params;
 pub mod particles;
+pub mod predicted_state;
 pub mod reduce;
 mod scatter;
 pub mod setup;

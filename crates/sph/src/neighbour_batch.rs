@@ -35,6 +35,7 @@
 use crate::interaction::SetView;
 use crate::neighbour_grid::CellRanges;
 use crate::particles::Vec3;
+use crate::predicted_state::{Densities, Vec3f};
 use crate::simd::{F64x4, LANES, Real};
 use nalgebra::Vector3;
 
@@ -160,10 +161,10 @@ impl Candidates {
 /// clamped to it once (`Fields::clamp`, a no-op for a real index) needs no
 /// bounds check per field. Walls have no velocity (`vel` is empty).
 pub struct Fields<'a> {
-    pub vel: &'a [Vec3],
-    pub rho: &'a [f64],
+    pub vel: &'a [Vec3f],
     pub mass: &'a [f64],
-    pub p_over_rho2: &'a [f64],
+    /// Densities and P / rho^2.
+    pub density: Densities<'a>,
     last: usize,
 }
 
@@ -179,9 +180,8 @@ impl<'a> Fields<'a> {
         };
         Some(Self {
             vel,
-            rho: &set.rho[..n],
             mass: &set.mass[..n],
-            p_over_rho2: &set.p_over_rho2[..n],
+            density: set.density.cut(n),
             last: n.checked_sub(1)?,
         })
     }
@@ -199,14 +199,14 @@ pub fn lanes_of(values: &[f64], j: [usize; LANES]) -> F64x4 {
     F64x4(j.map(|j| values[j]))
 }
 
-/// One vector of each of four particles, as a vector of lanes.
+/// One stored velocity of each of four particles, as a vector of lanes.
 #[inline(always)]
-pub fn lanes_of3(values: &[Vec3], j: [usize; LANES]) -> Vector3<F64x4> {
+pub fn lanes_of3(values: &[Vec3f], j: [usize; LANES]) -> Vector3<F64x4> {
     let v = j.map(|j| &values[j]);
     Vector3::new(
-        F64x4(v.map(|v| v.x)),
-        F64x4(v.map(|v| v.y)),
-        F64x4(v.map(|v| v.z)),
+        F64x4(v.map(|v| v.x as f64)),
+        F64x4(v.map(|v| v.y as f64)),
+        F64x4(v.map(|v| v.z as f64)),
     )
 }
 

@@ -52,20 +52,14 @@ impl FluidParticles {
     }
 
     /// Reorders every array by `order` (new index i takes old index order[i]),
-    /// gathering through `vectors` and `scalars`: buffers of the same element
-    /// types that are free at the time (the caller's, reused step after step,
-    /// so that reordering allocates nothing).
-    pub(crate) fn permute(
-        &mut self,
-        order: &[u32],
-        vectors: &mut Vec<Vec3>,
-        scalars: &mut Vec<f64>,
-    ) {
-        gather_through(&mut self.id, order, scalars);
-        gather(&mut self.pos, order, vectors);
-        gather(&mut self.vel, order, vectors);
-        gather(&mut self.rho, order, scalars);
-        gather(&mut self.mass, order, scalars);
+    /// through `buffer`, at least as long as the fluid and free at the time
+    /// (the caller's, reused step after step, so that reordering allocates
+    /// nothing).
+    pub(crate) fn permute(&mut self, order: &[u32], buffer: &mut [u64]) {
+        gather_through(&mut self.id, order, buffer);
+        permute_pairs_in_place(&mut self.pos, &mut self.vel, order, buffer);
+        gather_through(&mut self.rho, order, buffer);
+        gather_through(&mut self.mass, order, buffer);
     }
 
     /// Moves every particle of `other` to the end.
@@ -95,59 +89,82 @@ impl FluidParticles {
 /// a few hundred kilobytes, shorter than waking the other threads for it.
 pub(crate) const PARALLEL_GATHER_MIN: usize = 1 << 15;
 
-/// `v` reordered by `order` (new index i takes old index order[i]), built in
-/// `scratch`'s allocation; `scratch` is left holding `v`'s old one.
-pub(crate) fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32], scratch: &mut Vec<T>) {
-    use rayon::prelude::*;
-    scratch.clear();
-    if order.len() < PARALLEL_GATHER_MIN {
-        scratch.extend(order.iter().map(|&i| v[i as usize]));
-    } else {
-        scratch.par_extend(order.par_iter().map(|&i| v[i as usize]));
-    }
-    std::mem::swap(v, scratch);
+/// Reorders `v` by `order` (new index i takes old index order[i]) through
+/// `buffer`, a free array at least as long (taken as elements of 8 bytes:
+/// u64, f64), copied back: no array is allocated.
+pub(crate) fn gather_through<T: bytemuck::Pod + Send + Sync>(
+    v: &mut [T],
+    order: &[u32],
+    buffer: &mut [u64],
+) {
+    let out: &mut [T] = bytemuck::cast_slice_mut(&mut buffer[..v.len()]);
+    gather_into(out, order, |i| v[i]);
+    v.copy_from_slice(out);
 }
 
-/// Reorders `v` by `order` (as [`gather`]) through a free f64 buffer taken
-/// as u64 (ids, 8 bytes each), copied back: no array is allocated.
-fn gather_through(v: &mut [u64], order: &[u32], buffer: &mut Vec<f64>) {
+/// `out[k] = value(order[k])`, in parallel for long arrays.
+fn gather_into<T: Send>(out: &mut [T], order: &[u32], value: impl Fn(usize) -> T + Sync) {
     use rayon::prelude::*;
-    if buffer.len() < v.len() {
-        buffer.resize(v.len(), 0.0);
-    }
-    let out: &mut [u64] = bytemuck::cast_slice_mut(&mut buffer[..v.len()]);
     if order.len() < PARALLEL_GATHER_MIN {
         for (o, &i) in out.iter_mut().zip(order) {
-            *o = v[i as usize];
+            *o = value(i as usize);
         }
     } else {
         out.par_iter_mut()
             .zip(order.par_iter())
-            .for_each(|(o, &i)| *o = v[i as usize]);
+            .for_each(|(o, &i)| *o = value(i as usize));
     }
-    v.copy_from_slice(out);
 }
 
-/// Reorders records of four lanes by `order` (as [`gather`]) one lane at a
-/// time through `scratch`, so that no second array of records is needed.
-pub(crate) fn gather_lanes(v: &mut [F64x4], order: &[u32], scratch: &mut Vec<f64>) {
+/// Reorders `a` and `b` together by `order` (as [`gather_through`]) in
+/// place, cycle by cycle, with one bit per element of `buffer` to mark
+/// those done: the vectors (24 bytes each) need no array of their own.
+/// One thread, but each element is moved once, and the cycles of a re-sort
+/// are short (particles move little between two sorts).
+fn permute_pairs_in_place<A: Copy, B: Copy>(
+    a: &mut [A],
+    b: &mut [B],
+    order: &[u32],
+    buffer: &mut [u64],
+) {
+    let n = a.len();
+    let done = &mut buffer[..n.div_ceil(64)];
+    done.fill(0);
+    for start in 0..n {
+        if done[start / 64] >> (start % 64) & 1 == 1 {
+            continue;
+        }
+        let held = (a[start], b[start]);
+        let mut k = start;
+        loop {
+            done[k / 64] |= 1 << (k % 64);
+            let from = order[k] as usize;
+            if from == start {
+                (a[k], b[k]) = held;
+                break;
+            }
+            (a[k], b[k]) = (a[from], b[from]);
+            k = from;
+        }
+    }
+}
+
+/// Reorders records of four lanes by `order` (as [`gather_through`]) one
+/// lane at a time through `buffer` (8 bytes per record).
+pub(crate) fn gather_records_through(v: &mut [F64x4], order: &[u32], buffer: &mut [u64]) {
     use rayon::prelude::*;
-    if order.len() < PARALLEL_GATHER_MIN {
-        for lane in 0..4 {
-            scratch.clear();
-            scratch.extend(order.iter().map(|&i| v[i as usize].0[lane]));
-            for (r, &x) in v.iter_mut().zip(scratch.iter()) {
+    let out: &mut [f64] = bytemuck::cast_slice_mut(&mut buffer[..v.len()]);
+    for lane in 0..4 {
+        gather_into(out, order, |i| v[i].0[lane]);
+        if order.len() < PARALLEL_GATHER_MIN {
+            for (r, &x) in v.iter_mut().zip(out.iter()) {
                 r.0[lane] = x;
             }
+        } else {
+            v.par_iter_mut()
+                .zip(out.par_iter())
+                .for_each(|(r, &x)| r.0[lane] = x);
         }
-        return;
-    }
-    for lane in 0..4 {
-        scratch.clear();
-        scratch.par_extend(order.par_iter().map(|&i| v[i as usize].0[lane]));
-        v.par_iter_mut()
-            .zip(scratch.par_iter())
-            .for_each(|(r, &x)| r.0[lane] = x);
     }
 }
 
@@ -215,7 +232,8 @@ mod tests {
     use super::*;
 
     /// Either side of [`PARALLEL_GATHER_MIN`], one thread or several, a
-    /// gather (of values, of records, of ids through a buffer) puts old
+    /// gather through a buffer (of values, of records, of ids) and the
+    /// permutation in place (of vectors and values together) put old
     /// element `order[i]` at `i`.
     #[test]
     fn a_gather_is_the_same_on_either_side_of_the_parallel_threshold() {
@@ -231,9 +249,10 @@ mod tests {
             let order: Vec<u32> = (0..n as u64)
                 .map(|i| ((i * 65537 + 3) % n.max(1) as u64) as u32)
                 .collect();
+            let mut buffer = vec![u64::MAX; n + 5];
             let values: Vec<f64> = (0..n).map(|i| i as f64 * 0.5).collect();
             let mut v = values.clone();
-            gather(&mut v, &order, &mut Vec::new());
+            gather_through(&mut v, &order, &mut buffer);
             assert!(
                 v.iter().zip(&order).all(|(&x, &i)| x == values[i as usize]),
                 "{n}"
@@ -242,23 +261,32 @@ mod tests {
                 .map(|i| F64x4([i as f64, -(i as f64), 2.0 * i as f64, 1.0]))
                 .collect();
             let mut r = records.clone();
-            gather_lanes(&mut r, &order, &mut Vec::new());
+            gather_records_through(&mut r, &order, &mut buffer);
             assert!(
                 r.iter()
                     .zip(&order)
                     .all(|(x, &i)| *x == records[i as usize]),
                 "{n}"
             );
-            // Ids through a buffer too short, then one too long.
+            let vectors: Vec<Vec3> = (0..n)
+                .map(|i| Vec3::new(i as f64, 0.25 - i as f64, 3.0 * i as f64))
+                .collect();
+            let mut v = vectors.clone();
+            let mut w = values.clone();
+            permute_pairs_in_place(&mut v, &mut w, &order, &mut buffer);
+            assert!(
+                (v.iter().zip(&w).zip(&order))
+                    .all(|((x, y), &i)| *x == vectors[i as usize] && *y == values[i as usize]),
+                "{n}"
+            );
+            // Ids through a buffer exactly as long.
             let ids: Vec<u64> = (0..n as u64).map(|i| u64::MAX - 3 * i).collect();
-            for spare in [n / 2, n + 5] {
-                let mut v = ids.clone();
-                gather_through(&mut v, &order, &mut vec![f64::NAN; spare]);
-                assert!(
-                    v.iter().zip(&order).all(|(&x, &i)| x == ids[i as usize]),
-                    "{n}"
-                );
-            }
+            let mut v = ids.clone();
+            gather_through(&mut v, &order, &mut vec![0; n]);
+            assert!(
+                v.iter().zip(&order).all(|(&x, &i)| x == ids[i as usize]),
+                "{n}"
+            );
         }
     }
 }

@@ -58,29 +58,6 @@ impl AscendingChunks {
     }
 }
 
-/// Sets `a[i], b[i] = f(i)` for every i of `indices` (strictly ascending),
-/// in parallel; every other element is left as it is.
-pub(crate) fn set_at<A: Send, B: Send>(
-    indices: &[u32],
-    a: &mut [A],
-    b: &mut [B],
-    f: impl Fn(usize) -> (A, B) + Sync,
-) {
-    let chunks = AscendingChunks::new(indices);
-    chunks
-        .ranges()
-        .zip(chunks.split(a))
-        .zip(chunks.split(b))
-        .for_each(|(((list, offset), a), b)| {
-            for &i in &indices[list] {
-                let i = i as usize;
-                let (x, y) = f(i);
-                a[i - offset] = x;
-                b[i - offset] = y;
-            }
-        });
-}
-
 /// Sets `a[i] = f(i, a[i])` for every i of `indices` (strictly ascending), in
 /// parallel; every other element is left as it is.
 pub(crate) fn update_at<A: Send + Copy>(
@@ -111,17 +88,13 @@ mod tests {
         for n in [0usize, 1, 5, CHUNK - 1, CHUNK, CHUNK + 1, 5 * CHUNK + 17] {
             let indices: Vec<u32> = (0..n as u32).map(|k| 3 * k + 1 + k % 2).collect();
             let len = indices.last().map_or(4, |&i| i as usize + 3);
-            let (mut a, mut b) = (vec![-1i64; len], vec![-1.0f64; len]);
-            set_at(&indices, &mut a, &mut b, |i| (i as i64, 0.5 * i as f64));
+            let mut a = vec![-1i64; len];
+            update_at(&indices, &mut a, |i, _| i as i64);
             update_at(&indices, &mut a, |i, x| x + i as i64);
-            for i in 0..len {
+            for (i, &x) in a.iter().enumerate() {
                 let listed = indices.binary_search(&(i as u32)).is_ok();
-                let (ea, eb) = if listed {
-                    (2 * i as i64, 0.5 * i as f64)
-                } else {
-                    (-1, -1.0)
-                };
-                assert_eq!((a[i], b[i]), (ea, eb), "n = {n}, element {i}");
+                let expected = if listed { 2 * i as i64 } else { -1 };
+                assert_eq!(x, expected, "n = {n}, element {i}");
             }
         }
     }

@@ -35,9 +35,14 @@ use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms, Tension};
 use crate::neighbour_grid::{CellLattice, NeighbourGrid};
 use crate::params::SchemeParams;
-use crate::particles::{BoundaryParticles, FluidParticles, Vec3, gather, gather_lanes};
+use crate::particles::{
+    BoundaryParticles, FluidParticles, Vec3, gather_records_through, gather_through,
+};
+use crate::predicted_state::{
+    Densities, Predicted, PredictedDensity, load_velocity, store_velocity,
+};
 use crate::reduce::{first_where, max_by, sum_by};
-use crate::scatter::{set_at, update_at};
+use crate::scatter::update_at;
 use crate::simd::F64x4;
 use crate::time_step::{Limiter, stable_dt};
 use rayon::prelude::*;
@@ -242,24 +247,15 @@ impl Rates {
     }
 }
 
-/// The state the rates are evaluated at (see `Simulation::predict`), and
-/// P / rho^2 there.
-#[derive(Clone, Debug, Default)]
-struct Predicted {
-    vel: Vec<Vec3>,
-    rho: Vec<f64>,
-    p_over_rho2: Vec<f64>,
-    rho_boundary: Vec<f64>,
-    p_over_rho2_boundary: Vec<f64>,
-}
-
-/// The fluid and boundary as the pair loops see them at the predicted state.
+/// The fluid and boundary as the pair loops see them at the predicted state
+/// `pred` (the state the rates are evaluated at: `Simulation::predict`),
+/// whose densities are stored as deviations from `rho0`.
 fn pair_sets<'a, K: SmoothingKernel>(
     kernel: K,
     grid: &'a NeighbourGrid,
-    fluid: &'a FluidParticles,
-    boundary: &'a BoundaryParticles,
+    (fluid, boundary): (&'a FluidParticles, &'a BoundaryParticles),
     pred: &'a Predicted,
+    rho0: f64,
 ) -> PairSets<'a, K> {
     PairSets {
         kernel,
@@ -267,16 +263,20 @@ fn pair_sets<'a, K: SmoothingKernel>(
         fluid: SetView {
             pos: &fluid.pos,
             vel: &pred.vel,
-            rho: &pred.rho,
             mass: &fluid.mass,
-            p_over_rho2: &pred.p_over_rho2,
+            density: Densities {
+                stored: &pred.fluid,
+                rho0,
+            },
         },
         boundary: SetView {
             pos: &boundary.pos,
             vel: &[],
-            rho: &pred.rho_boundary,
             mass: &boundary.mass,
-            p_over_rho2: &pred.p_over_rho2_boundary,
+            density: Densities {
+                stored: &pred.boundary,
+                rho0,
+            },
         },
     }
 }
@@ -288,8 +288,9 @@ fn pair_sets<'a, K: SmoothingKernel>(
 /// the half-kicked velocity (in the state until the second kick, and
 /// recovered from it as v - dt/2 a after), the prediction v' + dt/2 a_start
 /// (which the rates were evaluated at) gives v_start = 2 v' - v_pred, and
-/// x_start = x - dt v'. Both come back to rounding (a few units in the last
-/// place of v and of dt v), not bit for bit. The density is kept as it was
+/// x_start = x - dt v'. Both come back to rounding, not bit for bit: x to a
+/// few units in the last place of dt v, v to the f32 rounding of the stored
+/// prediction (about 6e-8 of v_pred: `predicted_state`). The density is kept as it was
 /// (8 bytes per particle): the prediction's is clamped at the surface and
 /// the end's is floored, so neither gives it back. The boundary densities a
 /// step changes are few (the active boundary): an undo log in the
@@ -429,8 +430,10 @@ impl Simulation {
             failed: None,
         };
         sim.neighbour_grid();
-        sim.pred.rho_boundary = sim.boundary.rho.clone();
-        sim.pred.p_over_rho2_boundary = vec![0.0; sim.boundary.len()];
+        let rho0 = sim.params.eos.rho0;
+        sim.pred.boundary = (sim.boundary.rho.iter())
+            .map(|&r| PredictedDensity::new(r, rho0, 0.0))
+            .collect();
         sim.predict(0.0);
         // Walls hold the initial water from the first step: dynamic walls
         // start from the extrapolated hydrostatic pressure and then evolve it
@@ -590,9 +593,10 @@ impl Simulation {
                     let [_, ax, ay, az] = rate.0;
                     *v -= Vec3::new(ax, ay, az) * half;
                 }
-                // v is v' now: x = x_start + dt v', v_pred = v' + dt/2 a_start.
+                // v is v' now: x = x_start + dt v', v_pred = v' + dt/2 a_start
+                // (to f32 rounding: `predicted_state`).
                 *x -= *v * dt;
-                *v -= v_pred - *v;
+                *v -= load_velocity(v_pred) - *v;
                 *rho = *rho_start;
             });
         let removed = std::mem::take(&mut self.start.removed);
@@ -661,9 +665,9 @@ impl Simulation {
             .extend((0..n).map(|i| sums.get(i).is_some_and(|&s| s < beta)));
         let pred = &mut self.pred;
         for (i, _) in self.surface_clamped.iter().enumerate().filter(|(_, c)| **c) {
-            if pred.rho[i] < rho0 {
-                pred.rho[i] = rho0;
-                pred.p_over_rho2[i] = 0.0;
+            if pred.fluid[i].deviation < 0.0 {
+                // rho0, where P = 0.
+                pred.fluid[i] = PredictedDensity::new(rho0, rho0, 0.0);
             }
         }
     }
@@ -844,24 +848,20 @@ impl Simulation {
 
     fn neighbour_grid(&mut self) {
         let t = Instant::now();
-        // The predicted state is free until `predict`: its buffers hold the
-        // sort's keys and carry the reordering, which then allocate nothing
-        // but the permutation.
-        let (vectors, scalars) = (&mut self.pred.vel, &mut self.pred.rho);
+        // The predicted state is free until `predict`: its densities' array
+        // (8 bytes per particle) holds the sort's keys and carries the
+        // reordering, which then allocate nothing but the permutation.
         let n = self.fluid.len();
-        if scalars.len() < n {
-            scalars.resize(n, 0.0);
-        }
-        let keys = bytemuck::cast_slice_mut(&mut scalars[..n]);
-        let order = self.grid.update_fluid_in(&self.fluid.pos, keys);
-        self.fluid.permute(&order, vectors, scalars);
-        gather_lanes(&mut self.rates.fluid, &order, scalars);
+        let buffer = self.pred.scratch(n);
+        let order = self.grid.update_fluid_in(&self.fluid.pos, &mut buffer[..n]);
+        self.fluid.permute(&order, buffer);
+        gather_records_through(&mut self.rates.fluid, &order, buffer);
         // Only within a step (`StepStart`); empty otherwise.
         if !self.start.rho.is_empty() {
-            gather(&mut self.start.rho, &order, scalars);
+            gather_through(&mut self.start.rho, &order, buffer);
         }
         if !self.volume_sums.is_empty() {
-            gather(&mut self.volume_sums, &order, scalars);
+            gather_through(&mut self.volume_sums, &order, buffer);
         }
         self.times.neighbour_grid += t.elapsed();
     }
@@ -877,17 +877,16 @@ impl Simulation {
         let n = self.fluid.len();
         // Written over last step's buffers: no second copy at the peak.
         let pred = &mut self.pred;
-        pred.vel.resize(n, Vec3::zeros());
-        pred.rho.resize(n, 0.0);
-        pred.p_over_rho2.resize(n, 0.0);
-        (&mut pred.vel, &mut pred.rho, &mut pred.p_over_rho2)
+        pred.vel.resize(n, Default::default());
+        pred.fluid.resize(n, PredictedDensity::default());
+        (&mut pred.vel, &mut pred.fluid)
             .into_par_iter()
             .zip((&self.fluid.vel, &self.fluid.rho, &self.rates.fluid))
-            .for_each(|((v_pred, rho_pred, p_over_rho2), (v, rho, rate))| {
+            .for_each(|((v_pred, stored), (v, rho, rate))| {
                 let [drho, ax, ay, az] = rate.0;
-                *v_pred = v + Vec3::new(ax, ay, az) * half;
-                *rho_pred = rho + drho * half;
-                *p_over_rho2 = eos.pressure(*rho_pred) / (*rho_pred * *rho_pred);
+                *v_pred = store_velocity(&(v + Vec3::new(ax, ay, az) * half));
+                let r = rho + drho * half;
+                *stored = PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r));
             });
         self.clamp_surface_tension();
         if !self.params.boundary.integrates_wall_density() {
@@ -896,13 +895,12 @@ impl Simulation {
         }
         // Only the active boundary is read by the pair loops.
         let (rho, drho) = (&self.boundary.rho, &self.rates.drho_boundary);
-        set_at(
+        update_at(
             &self.grid.active_boundary,
-            &mut self.pred.rho_boundary,
-            &mut self.pred.p_over_rho2_boundary,
-            |i| {
+            &mut self.pred.boundary,
+            |i, _| {
                 let r = (rho[i] + drho[i] * half).max(eos.rho0);
-                (r, eos.pressure(r) / (r * r))
+                PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r))
             },
         );
     }
@@ -926,15 +924,15 @@ impl Simulation {
             let i = i as usize;
             self.boundary_undo.push((i as u32, self.boundary.rho[i]));
             self.boundary.rho[i] = r;
-            self.pred.rho_boundary[i] = r;
-            self.pred.p_over_rho2_boundary[i] = eos.pressure(r) / (r * r);
+            self.pred.boundary[i] = PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r));
         }
         self.times.wall_density += t.elapsed();
     }
 
     fn boundary_density_from_fluid<K: SmoothingKernel>(&self, kernel: K) -> Vec<Option<f64>> {
         let p = &self.params;
-        let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
+        let particles = (&self.fluid, &self.boundary);
+        let sets = pair_sets(kernel, &self.grid, particles, &self.pred, p.eos.rho0);
         match p.boundary {
             BoundaryModel::ModifiedDynamic => {
                 modified_dynamic_boundary_density(&sets, &self.boundary.ghost, p.eos.rho0)
@@ -960,7 +958,8 @@ impl Simulation {
 
     fn evaluate_rates_with<K: SmoothingKernel>(&mut self, kernel: K) -> u64 {
         let p = &self.params;
-        let sets = pair_sets(kernel, &self.grid, &self.fluid, &self.boundary, &self.pred);
+        let particles = (&self.fluid, &self.boundary);
+        let sets = pair_sets(kernel, &self.grid, particles, &self.pred, p.eos.rho0);
         // The walls' rates are summed by the fluid pass: the last rated
         // ones back to zero first (the rest are zero).
         let t = Instant::now();
@@ -1029,13 +1028,13 @@ impl Simulation {
         let viscous = fp.viscous;
         let fluid = fp.pressure
             + sum_by(n, |i| {
-                f.mass[i] * self.pred.p_over_rho2[i] * self.rates.drho(i)
+                f.mass[i] * self.pred.fluid[i].p_over_rho2 as f64 * self.rates.drho(i)
             });
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
             let i = active[k] as usize;
             let rate = self.rates.drho_boundary[i];
-            self.boundary.mass[i] * self.pred.p_over_rho2_boundary[i] * rate
+            self.boundary.mass[i] * self.pred.boundary[i].p_over_rho2 as f64 * rate
         });
         self.totals.energy.viscous_power = viscous;
         self.totals.energy.diffusion_power = fluid + boundary;
@@ -1323,16 +1322,21 @@ mod tests {
     }
 
     /// `now` is `before` to rounding, particle by particle (by id, in any
-    /// order): positions to 1e-15 m in a 0.4 m tank, velocities to 1e-14
-    /// m/s, densities exactly.
+    /// order): positions to 1e-15 m in a 0.4 m tank, densities exactly, and
+    /// velocities to the f32 rounding of the predicted velocity they are
+    /// recovered from (`predicted_state`): 1e-7 of the flow's speed (plus
+    /// 1 cm/s for the step's own change from rest).
     fn assert_same_state(now: &FluidParticles, before: &FluidParticles) {
         assert_eq!(now.len(), before.len());
         let index: std::collections::HashMap<u64, usize> =
             now.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let v_max = before.vel.iter().fold(0.0f64, |m, v| m.max(v.norm()));
+        let v_tolerance = 1e-7 * (v_max + 0.01);
         for (j, id) in before.id.iter().enumerate() {
             let i = index[id];
             assert!((now.pos[i] - before.pos[j]).norm() < 1e-15, "particle {id}");
-            assert!((now.vel[i] - before.vel[j]).norm() < 1e-14, "particle {id}");
+            let v_error = (now.vel[i] - before.vel[j]).norm();
+            assert!(v_error < v_tolerance, "particle {id}: {v_error:e} m/s");
             assert_eq!(now.rho[i], before.rho[j], "particle {id}");
             assert_eq!(now.mass[i], before.mass[j], "particle {id}");
         }
