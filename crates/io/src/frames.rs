@@ -13,7 +13,7 @@ use vtkio::model::{
 /// One frame of fluid particles.
 pub struct Frame<'a> {
     pub time: f64,
-    pub id: &'a [u64],
+    pub id: &'a [u32],
     pub pos: &'a [Vec3],
     pub vel: &'a [Vec3],
     pub rho: &'a [f64],

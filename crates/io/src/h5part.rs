@@ -12,7 +12,7 @@
 //! /Step#0/speed          float64, m/s (|v|)
 //! /Step#0/rho            float64, kg/m^3
 //! /Step#0/p              float64, Pa
-//! /Step#0/id             int64 (H5Part's integer type; ids are u64 in memory)
+//! /Step#0/id             int64 (H5Part's integer type; ids are u32 in memory)
 //! /Step#1 ...
 //! ```
 //!
@@ -66,9 +66,6 @@ pub enum H5PartError {
         len: usize,
         n: usize,
     },
-    /// H5Part ids are int64.
-    #[error("{path}: step {step}: particle id {id} does not fit in int64")]
-    Id { path: PathBuf, step: usize, id: u64 },
 }
 
 /// One H5Part file for the whole run: `/Step#0`, `/Step#1`, ... (see the module
@@ -228,17 +225,8 @@ impl H5PartWriter {
                 });
             }
         }
-        let ids = frame
-            .id
-            .iter()
-            .map(|&id| {
-                i64::try_from(id).map_err(|_| H5PartError::Id {
-                    path: self.tmp.clone(),
-                    step,
-                    id,
-                })
-            })
-            .collect::<Result<Vec<i64>, _>>()?;
+        // H5Part's integer type; every u32 id fits.
+        let ids: Vec<i64> = frame.id.iter().map(|&id| i64::from(id)).collect();
 
         let name = format!("Step#{step}");
         // A field borrow, not `self.file()`: `self.scratch` is borrowed below.
@@ -352,17 +340,12 @@ mod tests {
             matches!(err, H5PartError::Length { field: "vel", .. }),
             "{err}"
         );
+        assert_eq!(w.steps(), 0);
         let vel = [Vec3::zeros(); 2];
-        let huge = Frame {
-            id: &[0, u64::MAX],
+        let good = Frame {
+            id: &[0, u32::MAX],
             vel: &vel,
             ..short
-        };
-        assert!(matches!(w.write_step(&huge), Err(H5PartError::Id { .. })));
-        assert_eq!(w.steps(), 0);
-        let good = Frame {
-            id: &[0, 1],
-            ..huge
         };
         w.write_step(&good).unwrap();
         assert_eq!(w.steps(), 1);

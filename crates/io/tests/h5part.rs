@@ -9,7 +9,7 @@ use hdf5::types::VarLenUnicode;
 const N: usize = 4;
 
 struct Particles {
-    id: Vec<u64>,
+    id: Vec<u32>,
     pos: Vec<Vec3>,
     vel: Vec<Vec3>,
     rho: Vec<f64>,
@@ -20,7 +20,7 @@ struct Particles {
 fn particles(s: usize) -> Particles {
     let s = s as f64;
     Particles {
-        id: (0..N as u64).map(|i| 10 + i).collect(),
+        id: (0..N as u32).map(|i| 10 + i).collect(),
         pos: (0..N)
             .map(|i| Vec3::new(15000.25 + i as f64 * 0.125 + s, 2.0 + s, -3.0))
             .collect(),

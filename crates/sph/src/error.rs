@@ -14,7 +14,7 @@ pub enum SphError {
     Unstable {
         step: u64,
         time: f64,
-        particle: u64,
+        particle: u32,
         position: Vec3,
         reason: String,
     },

@@ -9,10 +9,11 @@ use nalgebra::Vector3;
 pub type Vec3 = Vector3<f64>;
 
 /// Moving fluid particles. Every array has the same length; `id` is stable
-/// across the cell sorting that reorders the others each step.
+/// across the cell sorting that reorders the others each step (32 bits: the
+/// cell sort's permutation already limits a run to 2^32 particles).
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct FluidParticles {
-    pub id: Vec<u64>,
+    pub id: Vec<u32>,
     pub pos: Vec<Vec3>,
     pub vel: Vec<Vec3>,
     pub rho: Vec<f64>,
@@ -43,7 +44,8 @@ impl FluidParticles {
     ) {
         for p in positions {
             let r = rho(p);
-            self.id.push(self.pos.len() as u64);
+            let id = u32::try_from(self.pos.len()).expect("fewer than 2^32 fluid particles");
+            self.id.push(id);
             self.pos.push(*p);
             self.vel.push(Vec3::zeros());
             self.rho.push(r);
@@ -90,14 +92,14 @@ impl FluidParticles {
 pub(crate) const PARALLEL_GATHER_MIN: usize = 1 << 15;
 
 /// Reorders `v` by `order` (new index i takes old index order[i]) through
-/// `buffer`, a free array at least as long (taken as elements of 8 bytes:
-/// u64, f64), copied back: no array is allocated.
+/// `buffer`, a free array at least as long (taken as elements of 8 bytes or
+/// fewer: f64, u32), copied back: no array is allocated.
 pub(crate) fn gather_through<T: bytemuck::Pod + Send + Sync>(
     v: &mut [T],
     order: &[u32],
     buffer: &mut [u64],
 ) {
-    let out: &mut [T] = bytemuck::cast_slice_mut(&mut buffer[..v.len()]);
+    let out: &mut [T] = &mut bytemuck::cast_slice_mut(buffer)[..v.len()];
     gather_into(out, order, |i| v[i]);
     v.copy_from_slice(out);
 }
@@ -280,7 +282,7 @@ mod tests {
                 "{n}"
             );
             // Ids through a buffer exactly as long.
-            let ids: Vec<u64> = (0..n as u64).map(|i| u64::MAX - 3 * i).collect();
+            let ids: Vec<u32> = (0..n as u32).map(|i| u32::MAX - 3 * i).collect();
             let mut v = ids.clone();
             gather_through(&mut v, &order, &mut vec![0; n]);
             assert!(

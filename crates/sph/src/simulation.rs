@@ -1328,7 +1328,7 @@ mod tests {
     /// 1 cm/s for the step's own change from rest).
     fn assert_same_state(now: &FluidParticles, before: &FluidParticles) {
         assert_eq!(now.len(), before.len());
-        let index: std::collections::HashMap<u64, usize> =
+        let index: std::collections::HashMap<u32, usize> =
             now.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
         let v_max = before.vel.iter().fold(0.0f64, |m, v| m.max(v.norm()));
         let v_tolerance = 1e-7 * (v_max + 0.01);
