@@ -290,18 +290,17 @@ fn pair_sets<'a, K: SmoothingKernel>(
 /// (which the rates were evaluated at) gives v_start = 2 v' - v_pred, and
 /// x_start = x - dt v'. Both come back to rounding, not bit for bit: x to a
 /// few units in the last place of dt v, v to the f32 rounding of the stored
-/// prediction (about 6e-8 of v_pred: `predicted_state`). The density is kept
-/// as its deviation from rho0 in f32 (4 bytes per particle, to about 6e-8
-/// of the deviation): the prediction's is clamped at the surface and the
-/// end's is floored, so neither gives it back. The boundary densities a
+/// prediction (about 6e-8 of v_pred: `predicted_state`). The density is kept as it was
+/// (8 bytes per particle): the prediction's is clamped at the surface and
+/// the end's is floored, so neither gives it back. The boundary densities a
 /// step changes are few (the active boundary): an undo log in the
 /// simulation. The rates are not kept (32 bytes per particle): a restored
 /// state gets them evaluated afresh, as a new run's first state does.
 #[derive(Clone, Debug, Default)]
 struct StepStart {
-    /// Each fluid particle's density at the start of the step, less rho0,
-    /// in the fluid's current order (sorted and thinned with it).
-    rho: Vec<f32>,
+    /// Each fluid particle's density at the start of the step, in the
+    /// fluid's current order (sorted and thinned with it).
+    rho: Vec<f64>,
     /// The fluid this step's outflow removed, as it was at the step's start.
     removed: FluidParticles,
     totals: Totals,
@@ -543,11 +542,9 @@ impl Simulation {
 
     /// Keeps what [`Simulation::return_to_step_start`] needs ([`StepStart`]).
     fn keep_step_start(&mut self) {
-        let (start, rho0) = (&mut self.start, self.params.eos.rho0);
+        let start = &mut self.start;
         start.rho.clear();
-        start
-            .rho
-            .par_extend(self.fluid.rho.par_iter().map(|r| (r - rho0) as f32));
+        start.rho.par_extend(self.fluid.rho.par_iter());
         start.removed = FluidParticles::default();
         start.totals = self.totals;
     }
@@ -587,7 +584,7 @@ impl Simulation {
             }
         }
         self.failed = Some(failed);
-        let (f, rho0) = (&mut self.fluid, self.params.eos.rho0);
+        let f = &mut self.fluid;
         (&mut f.pos, &mut f.vel, &mut f.rho)
             .into_par_iter()
             .zip((&self.pred.vel, &self.start.rho, &self.rates.fluid))
@@ -600,7 +597,7 @@ impl Simulation {
                 // (to f32 rounding: `predicted_state`).
                 *x -= *v * dt;
                 *v -= load_velocity(v_pred) - *v;
-                *rho = rho0 + *rho_start as f64;
+                *rho = *rho_start;
             });
         let removed = std::mem::take(&mut self.start.removed);
         self.fluid.append(removed);
@@ -827,16 +824,12 @@ impl Simulation {
             }
             let (f, start) = (&self.fluid, &mut self.start);
             for i in (0..f.len()).filter(|&i| fate[i] != 0) {
-                // As in `return_to_step_start`, from v' = v_start + dt/2 a_start,
-                // and rho' likewise (the rates are still the start's here).
+                // As in `return_to_step_start`, from v' = v_start + dt/2 a_start.
                 let v_start = f.vel[i] - self.rates.acc(i) * (0.5 * dt);
                 start.removed.id.push(f.id[i]);
                 start.removed.pos.push(f.pos[i] - f.vel[i] * dt);
                 start.removed.vel.push(v_start);
-                start
-                    .removed
-                    .rho
-                    .push(f.rho[i] - self.rates.drho(i) * (0.5 * dt));
+                start.removed.rho.push(start.rho[i]);
                 start.removed.mass.push(f.mass[i]);
             }
             let keep: Vec<bool> = fate.iter().map(|f| *f == 0).collect();
@@ -1329,11 +1322,10 @@ mod tests {
     }
 
     /// `now` is `before` to rounding, particle by particle (by id, in any
-    /// order): positions to 1e-15 m in a 0.4 m tank; velocities to the f32
-    /// rounding of the predicted velocity they are recovered from
-    /// (`predicted_state`): 1e-7 of the flow's speed (plus 1 cm/s for the
-    /// step's own change from rest); densities to the f32 rounding of their
-    /// deviation from rho0 = 1000 kg/m^3 that the step start keeps.
+    /// order): positions to 1e-15 m in a 0.4 m tank, densities exactly, and
+    /// velocities to the f32 rounding of the predicted velocity they are
+    /// recovered from (`predicted_state`): 1e-7 of the flow's speed (plus
+    /// 1 cm/s for the step's own change from rest).
     fn assert_same_state(now: &FluidParticles, before: &FluidParticles) {
         assert_eq!(now.len(), before.len());
         let index: std::collections::HashMap<u32, usize> =
@@ -1345,12 +1337,7 @@ mod tests {
             assert!((now.pos[i] - before.pos[j]).norm() < 1e-15, "particle {id}");
             let v_error = (now.vel[i] - before.vel[j]).norm();
             assert!(v_error < v_tolerance, "particle {id}: {v_error:e} m/s");
-            let rho_error = (now.rho[i] - before.rho[j]).abs();
-            let rho_tolerance = 6e-8 * (before.rho[j] - 1000.0).abs() + 1e-12;
-            assert!(
-                rho_error <= rho_tolerance,
-                "particle {id}: {rho_error:e} kg/m^3"
-            );
+            assert_eq!(now.rho[i], before.rho[j], "particle {id}");
             assert_eq!(now.mass[i], before.mass[j], "particle {id}");
         }
     }
