@@ -36,11 +36,8 @@ pub fn sample(probes: &mut Probes, sim: &Simulation) {
     }
     let fluid = sim.fluid();
     let pressure = sim.fluid_pressure();
-    let volume: Vec<f64> = fluid
-        .mass
-        .iter()
-        .zip(&fluid.rho)
-        .map(|(m, r)| m / r)
+    let volume: Vec<f64> = (0..fluid.len())
+        .map(|i| fluid.mass_at(i) / fluid.rho_at(i))
         .collect();
     let state = FluidState {
         pos: &fluid.pos,

@@ -459,13 +459,13 @@ fn write_frame(
     pressure: &[f64],
     offset: &Vec3,
 ) -> Result<(), RunError> {
-    let pos = on_map(&fluid.pos, offset);
+    let (pos, rho) = (on_map(&fluid.pos, offset), fluid.densities());
     let frame = Frame {
         time,
         id: &fluid.id,
         pos: &pos,
         vel: &fluid.vel,
-        rho: &fluid.rho,
+        rho: &rho,
         pressure,
     };
     out.write(n, &frame)
@@ -609,7 +609,7 @@ fn drive(
                 next_frame: 0.0,
                 next_checkpoint: checkpoint_interval.unwrap_or(f64::INFINITY),
                 inside_walls_max: 0,
-                max_rho: dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho[i]),
+                max_rho: dambreak_sph::reduce::max_by(sim.fluid().len(), |i| sim.fluid().rho_at(i)),
                 energy_initial: sim.kinetic_energy() + sim.potential_energy(),
                 budget_initial: sim.energy_budget(),
             };
@@ -783,10 +783,10 @@ fn drive(
             Ok(_) => {
                 particle_steps += n as f64;
                 // Pressure is monotonic in density (eq. 5): track the densest particle.
-                let rho = &sim.fluid().rho;
+                let f = sim.fluid();
                 progress.max_rho = progress
                     .max_rho
-                    .max(dambreak_sph::reduce::max_by(rho.len(), |i| rho[i]));
+                    .max(dambreak_sph::reduce::max_by(f.len(), |i| f.rho_at(i)));
             }
             Err(e) => {
                 tracing::error!("{e}");
@@ -801,18 +801,15 @@ fn drive(
                     &offset,
                 )?;
                 if let Some(f) = failed {
-                    let p: Vec<f64> = f
-                        .rho
-                        .iter()
-                        .map(|&r| sim.params().eos.pressure(r))
-                        .collect();
+                    let rho = f.densities();
+                    let p: Vec<f64> = rho.iter().map(|&r| sim.params().eos.pressure(r)).collect();
                     let pos = on_map(&f.pos, &offset);
                     let frame = Frame {
                         time: sim.time(),
                         id: &f.id,
                         pos: &pos,
                         vel: &f.vel,
-                        rho: &f.rho,
+                        rho: &rho,
                         pressure: &p,
                     };
                     frames::write_vtu(&frames_dir.join("failed_step.vtu"), &frame)?;

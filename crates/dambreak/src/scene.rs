@@ -229,7 +229,7 @@ fn build_tank(case: &Case, tank: &Tank) -> Result<Built, String> {
 
     // Each block and the tank interior get the lattice that fits them exactly.
     let fitted = |lo: Vec3, hi: Vec3, what: &str| fitted(lo, hi, dx, what);
-    let mut fluid = FluidParticles::default();
+    let mut fluid = FluidParticles::new(eos.rho0);
     for block in &tank.water {
         let (lo, hi) = (v(block.min), v(block.max));
         let surface = hi.z;

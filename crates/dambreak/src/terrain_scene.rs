@@ -311,7 +311,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
     let eos = params.eos;
     let g = params.gravity.norm();
 
-    let mut fluid = FluidParticles::default();
+    let mut fluid = FluidParticles::new(eos.rho0);
     for ((p, top), volume) in water.pos.iter().zip(&water.surface).zip(&water.volume) {
         let rho = setup::hydrostatic_density(&eos, g, top - p.z);
         fluid.push_with_volume(&[p - offset], *volume, |_| rho);

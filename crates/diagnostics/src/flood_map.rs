@@ -107,7 +107,11 @@ impl FloodMaps {
                 shares.clear();
                 let mut covered: Vec<(u32, f64)> = Vec::new();
                 for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    let (p, v, mass) = (&fluid.pos[i], &fluid.vel[i], fluid.mass[i]);
+                    let (p, v, mass) = (
+                        &fluid.pos[i],
+                        fluid.vel[i].cast::<f64>(),
+                        fluid.mass[i] as f64,
+                    );
                     covered.clear();
                     let mut total = 0.0;
                     grid.for_each_covered(p.x + offset.x, p.y + offset.y, |k, r2| {
@@ -238,8 +242,8 @@ mod tests {
         dem: &dambreak_terrain::Dem,
         cols: std::ops::Range<usize>,
         layers: usize,
-        v: Vector3<f64>,
-    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        v: Vector3<f32>,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f32>>) {
         let mut pos = Vec::new();
         for r in 0..dem.rows() {
             for c in cols.clone() {

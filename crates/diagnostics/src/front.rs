@@ -227,7 +227,7 @@ impl FrontAlongPath {
         &self,
         grid: &MapGrid,
         pos: &[Vector3<f64>],
-        mass: Option<(&[f64], f64)>,
+        mass: Option<(&[f32], f64)>,
         offset: &Vector3<f64>,
     ) -> Bins {
         let n = self.along.len();
@@ -252,7 +252,7 @@ impl FrontAlongPath {
             bins.count[i] += 1;
             bins.furthest[i] = bins.furthest[i].max(self.along[i]);
             if let Some((m, rho0)) = mass {
-                bins.volume[i] += m[n] / rho0;
+                bins.volume[i] += m[n] as f64 / rho0;
             }
         }
         bins
@@ -473,8 +473,8 @@ mod tests {
         fn at<'a>(
             t: f64,
             pos: &'a [Vector3<f64>],
-            vel: &'a [Vector3<f64>],
-            ones: &'a [f64],
+            vel: &'a [Vector3<f32>],
+            ones: &'a [f32],
         ) -> FluidSample<'a> {
             FluidSample::new(t, pos, &vel[..pos.len()], &ones[..pos.len()], 1.0)
         }

@@ -21,7 +21,7 @@
 //!
 //! ```no_run
 //! # use dambreak_diagnostics::{Diagnostics, DiagnosticsConfig, FluidSample};
-//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f64>], mass: &[f64]) {
+//! # fn demo(dem: &dambreak_terrain::Dem, pos: &[nalgebra::Vector3<f64>], vel: &[nalgebra::Vector3<f32>], mass: &[f32]) {
 //! let mut d = Diagnostics::new(dem, DiagnosticsConfig::new(20.0));
 //! d.sample(&FluidSample::new(0.0, pos, vel, mass, 1000.0));
 //! let summary = d.finish(std::path::Path::new("out")).unwrap();
@@ -72,9 +72,11 @@ pub struct FluidSample<'a> {
     pub time: f64,
     /// Positions in the solver frame \[m\].
     pub pos: &'a [Vector3<f64>],
-    pub vel: &'a [Vector3<f64>],
-    /// Particle masses \[kg\]: a particle stands for mass / rho0 of water.
-    pub mass: &'a [f64],
+    /// Velocities [m/s], in f32 as the solver stores them.
+    pub vel: &'a [Vector3<f32>],
+    /// Particle masses \[kg\] (f32, as stored): a particle stands for
+    /// mass / rho0 of water.
+    pub mass: &'a [f32],
     /// Rest density [kg/m^3].
     pub rho0: f64,
     /// Water that has left the scene so far (sinks, open edges) [m^3]: the
@@ -89,8 +91,8 @@ impl<'a> FluidSample<'a> {
     pub fn new(
         time: f64,
         pos: &'a [Vector3<f64>],
-        vel: &'a [Vector3<f64>],
-        mass: &'a [f64],
+        vel: &'a [Vector3<f32>],
+        mass: &'a [f32],
         rho0: f64,
     ) -> Self {
         Self {
@@ -331,7 +333,7 @@ impl Diagnostics {
                 points: pos
                     .iter()
                     .zip(vel)
-                    .map(|(p, v)| (p.x + offset.x, p.y + offset.y, v.norm()))
+                    .map(|(p, v)| (p.x + offset.x, p.y + offset.y, v.cast::<f64>().norm()))
                     .collect(),
             });
             self.record.next_snapshot += 1;

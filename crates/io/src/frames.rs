@@ -2,7 +2,7 @@
 //! ParaView) and CSV (`x,y,z,vx,vy,vz,rho,p`), plus `frames/index.csv`.
 
 use crate::atomic::{OutputError, write_atomic, write_text};
-use dambreak_sph::Vec3;
+use dambreak_sph::{Vec3, Vec3f};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use vtkio::model::{
@@ -15,7 +15,8 @@ pub struct Frame<'a> {
     pub time: f64,
     pub id: &'a [u32],
     pub pos: &'a [Vec3],
-    pub vel: &'a [Vec3],
+    /// Velocities, in f32 as the solver stores them (written as Float64).
+    pub vel: &'a [Vec3f],
     pub rho: &'a [f64],
     pub pressure: &'a [f64],
 }
@@ -60,8 +61,9 @@ fn write_vtk(path: &Path, vtk: Vtk) -> Result<(), OutputError> {
 
 /// Writes a fluid frame as `.vtu` with velocity, speed, density, pressure and id.
 pub fn write_vtu(path: &Path, f: &Frame) -> Result<(), OutputError> {
-    let velocity: Vec<f64> = f.vel.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
-    let speed: Vec<f64> = f.vel.iter().map(|v| v.norm()).collect();
+    let vel = || f.vel.iter().map(|v| v.cast::<f64>());
+    let velocity: Vec<f64> = vel().flat_map(|v| [v.x, v.y, v.z]).collect();
+    let speed: Vec<f64> = vel().map(|v| v.norm()).collect();
     let data = vec![
         Attribute::vectors("velocity").with_data(velocity),
         Attribute::scalars("speed", 1).with_data(speed),
@@ -193,7 +195,7 @@ mod tests {
     fn vtu_reads_back() {
         let dir = tempfile::tempdir().unwrap();
         let pos = vec![Vec3::new(15000.25, 2.0, 3.0), Vec3::new(15000.5, 2.0, 3.0)];
-        let vel = vec![Vec3::new(1.0, 0.0, 0.0); 2];
+        let vel = vec![Vec3f::new(1.0, 0.0, 0.0); 2];
         let f = Frame {
             time: 0.5,
             id: &[0, 1],
@@ -222,7 +224,7 @@ mod tests {
     fn csv_has_the_documented_header() {
         let dir = tempfile::tempdir().unwrap();
         let pos = vec![Vec3::new(1.0, 2.0, 3.0)];
-        let vel = vec![Vec3::new(0.5, 0.0, -0.5)];
+        let vel = vec![Vec3f::new(0.5, 0.0, -0.5)];
         let f = Frame {
             time: 0.0,
             id: &[7],

@@ -253,10 +253,11 @@ impl H5PartWriter {
             column("x", &|i| frame.pos[i].x)?;
             column("y", &|i| frame.pos[i].y)?;
             column("z", &|i| frame.pos[i].z)?;
-            column("vx", &|i| frame.vel[i].x)?;
-            column("vy", &|i| frame.vel[i].y)?;
-            column("vz", &|i| frame.vel[i].z)?;
-            column("speed", &|i| frame.vel[i].norm())?;
+            let vel = |i: usize| frame.vel[i].cast::<f64>();
+            column("vx", &|i| vel(i).x)?;
+            column("vy", &|i| vel(i).y)?;
+            column("vz", &|i| vel(i).z)?;
+            column("speed", &|i| vel(i).norm())?;
             column("rho", &|i| frame.rho[i])?;
             column("p", &|i| frame.pressure[i])?;
             group
@@ -312,7 +313,7 @@ impl H5PartWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dambreak_sph::Vec3;
+    use dambreak_sph::{Vec3, Vec3f};
 
     #[test]
     fn the_writer_can_go_to_an_output_thread() {
@@ -326,7 +327,7 @@ mod tests {
         let path = dir.path().join("p.h5part");
         let mut w = H5PartWriter::create(&path).unwrap();
         let pos = [Vec3::zeros(); 2];
-        let vel = [Vec3::zeros(); 1];
+        let vel = [Vec3f::zeros(); 1];
         let short = Frame {
             time: 0.0,
             id: &[0, 1],
@@ -341,7 +342,7 @@ mod tests {
             "{err}"
         );
         assert_eq!(w.steps(), 0);
-        let vel = [Vec3::zeros(); 2];
+        let vel = [Vec3f::zeros(); 2];
         let good = Frame {
             id: &[0, u32::MAX],
             vel: &vel,

@@ -3,7 +3,7 @@
 
 use dambreak_io::frames::Frame;
 use dambreak_io::h5part::{H5PartError, H5PartWriter, UNITS};
-use dambreak_sph::Vec3;
+use dambreak_sph::{Vec3, Vec3f};
 use hdf5::types::VarLenUnicode;
 
 const N: usize = 4;
@@ -11,7 +11,7 @@ const N: usize = 4;
 struct Particles {
     id: Vec<u32>,
     pos: Vec<Vec3>,
-    vel: Vec<Vec3>,
+    vel: Vec<Vec3f>,
     rho: Vec<f64>,
     p: Vec<f64>,
 }
@@ -25,7 +25,7 @@ fn particles(s: usize) -> Particles {
             .map(|i| Vec3::new(15000.25 + i as f64 * 0.125 + s, 2.0 + s, -3.0))
             .collect(),
         vel: (0..N)
-            .map(|i| Vec3::new(3.0 * s, 4.0 * s, i as f64))
+            .map(|i| Vec3f::new(3.0 * s as f32, 4.0 * s as f32, i as f32))
             .collect(),
         rho: (0..N).map(|i| 1000.0 + i as f64 + s).collect(),
         p: (0..N).map(|i| 9.81 * i as f64 + s).collect(),
@@ -109,10 +109,12 @@ fn three_steps_read_back() {
         assert_eq!(f64s(&g, "x"), col(|v| v.x, &p.pos));
         assert_eq!(f64s(&g, "y"), col(|v| v.y, &p.pos));
         assert_eq!(f64s(&g, "z"), col(|v| v.z, &p.pos));
-        assert_eq!(f64s(&g, "vx"), col(|v| v.x, &p.vel));
-        assert_eq!(f64s(&g, "vy"), col(|v| v.y, &p.vel));
-        assert_eq!(f64s(&g, "vz"), col(|v| v.z, &p.vel));
-        assert_eq!(f64s(&g, "speed"), col(|v| v.norm(), &p.vel));
+        // Velocities are stored in f32 and written as float64.
+        let vel: Vec<Vec3> = p.vel.iter().map(|v| v.cast::<f64>()).collect();
+        assert_eq!(f64s(&g, "vx"), col(|v| v.x, &vel));
+        assert_eq!(f64s(&g, "vy"), col(|v| v.y, &vel));
+        assert_eq!(f64s(&g, "vz"), col(|v| v.z, &vel));
+        assert_eq!(f64s(&g, "speed"), col(|v| v.norm(), &vel));
         assert_eq!(f64s(&g, "rho"), p.rho);
         assert_eq!(f64s(&g, "p"), p.p);
         // Step 2, particle 0: v = (6, 8, 0).

@@ -105,10 +105,10 @@ fn force_loop(c: &mut Criterion) {
             .collect();
         let (vel, mass) = (
             vec![Vec3f::zeros(); pos.len()],
-            vec![1000.0 * dx.powi(3); pos.len()],
+            vec![(1000.0 * dx.powi(3)) as f32; pos.len()],
         );
         let wall_rho = vec![PredictedDensity::new(1000.0, 1000.0, 0.0); walls.len()];
-        let wall_mass = vec![1000.0 * dx.powi(3); walls.len()];
+        let wall_mass = vec![(1000.0 * dx.powi(3)) as f32; walls.len()];
         let density = |stored| Densities {
             stored,
             rho0: 1000.0,
@@ -169,7 +169,7 @@ fn step(c: &mut Criterion) {
     group.sample_size(10);
     for &n in SIZES {
         let (fluid_pos, walls, dx, eos) = scene(n);
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         fluid.push_lattice(&fluid_pos, dx, |p| {
             setup::hydrostatic_density(&eos, G, 0.4 - p.z)
         });

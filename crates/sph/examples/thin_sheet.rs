@@ -109,7 +109,7 @@ fn slide(
     slope_deg: f64,
 ) -> Result<[[f64; 2]; 2], SphError> {
     let lattice = setup::lattice_box(Vec3::zeros(), Vec3::new(LENGTH, 1.0, layers * DX), DX);
-    let mut fluid = FluidParticles::default();
+    let mut fluid = FluidParticles::new(1000.0);
     fluid.push_lattice(&lattice, DX, |_| 1000.0);
     // The middle, and the 2 m next to the upper end, 0.25 m off the side walls.
     let near = |at: f64| move |p: &Vec3| (p.x - at).abs() <= 1.0 && (p.y - 0.5).abs() <= 0.25;
@@ -143,7 +143,7 @@ fn speed_ratios<const N: usize>(
         let f = sim.fluid();
         for (r, inside) in ratio.iter_mut().zip(regions) {
             let near: Vec<usize> = (0..f.len()).filter(|&i| inside(&f.pos[i])).collect();
-            let u = near.iter().map(|&i| f.vel[i].x).sum::<f64>() / near.len() as f64;
+            let u = near.iter().map(|&i| f.vel_at(i).x).sum::<f64>() / near.len() as f64;
             r[k] = u / (along * t);
         }
     }
@@ -165,7 +165,7 @@ fn lone(
             (0..ny).map(move |j| Vec3::new((i as f64 + 0.5) * s, (j as f64 + 0.5) * s, 0.5 * DX))
         })
         .collect();
-    let mut fluid = FluidParticles::default();
+    let mut fluid = FluidParticles::new(1000.0);
     fluid.push_lattice(&lattice, DX, |_| 1000.0);
     let middle = |p: &Vec3| (p.x - 0.5 * LENGTH).abs() <= 3.0;
     let [ratio] = speed_ratios(fluid, boundary, floor, slope_deg, [&middle])?;

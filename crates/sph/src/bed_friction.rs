@@ -81,7 +81,7 @@ pub fn add_bed_friction(
     friction: &BedFriction,
     rates: &mut [F64x4],
     vel: &[Vec3f],
-    mass: &[f64],
+    mass: &[f32],
     sums: &[F64x4],
 ) -> f64 {
     use rayon::prelude::*;
@@ -93,7 +93,7 @@ pub fn add_bed_friction(
             let a = friction.acceleration(&v, s);
             let r = &mut rate.0;
             (r[1], r[2], r[3]) = (r[1] + a.x, r[2] + a.y, r[3] + a.z);
-            m * a.dot(&v)
+            m as f64 * a.dot(&v)
         })
         .sum()
 }

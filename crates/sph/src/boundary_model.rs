@@ -147,7 +147,7 @@ pub fn modified_dynamic_boundary_density<K: SmoothingKernel>(
             for_each_neighbour(&ranges, &g, f.pos, s2, |j, r_gj, r2| {
                 let r = r2.sqrt();
                 let (w, rho) = (k.w(r), f.rho(j));
-                let volume = f.mass[j] / rho;
+                let volume = f.mass(j) / rho;
                 let test = Vector4::new(w, 0.0, 0.0, 0.0)
                     + Vector4::new(0.0, r_gj.x, r_gj.y, r_gj.z) * k.grad_factor(r);
                 let d = Vector4::new(1.0, -r_gj.x, -r_gj.y, -r_gj.z);
@@ -183,7 +183,7 @@ mod tests {
         let (dx, depth, g) = (0.05, DEPTH, 9.81f64);
         let eos = Tait::new(1000.0, 10.0 * (2.0 * g * depth).sqrt(), 7);
         let (lo, hi) = (Vec3::zeros(), Vec3::new(0.6, 0.6, 0.6));
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         let block = setup::lattice_box(lo, Vec3::new(0.6, 0.6, depth), dx);
         fluid.push_lattice(&block, dx, |p| {
             setup::hydrostatic_density(&eos, g, depth - p.z)
@@ -294,7 +294,7 @@ mod tests {
     fn mdbc_without_ghost_nodes_is_refused() {
         let dx = 0.05;
         let eos = Tait::new(1000.0, 20.0, 7);
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         fluid.push_lattice(
             &setup::lattice_box(Vec3::zeros(), Vec3::new(0.2, 0.2, 0.2), dx),
             dx,
@@ -327,7 +327,7 @@ mod tests {
     fn walls_under_fluid_in_tension_or_without_fluid_sit_at_rho0() {
         let dx = 0.05;
         let eos = Tait::new(1000.0, 20.0, 7);
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         let layer = setup::lattice_box(Vec3::zeros(), Vec3::new(0.3, 0.3, dx), dx);
         fluid.push_lattice(&layer, dx, |_| 990.0);
         let mut walls = BoundaryParticles::default();

@@ -391,7 +391,7 @@ fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
             down,
             pos: &f.pos[a],
             vel: f.vel(a),
-            mass: f.mass[a],
+            mass: f.mass(a),
             state: Particle {
                 rho: f.rho(a),
                 p_over_rho2: f.p_over_rho2(a),
@@ -678,12 +678,12 @@ mod tests {
             .iter()
             .map(|p| stored(1000.0 + 5.0 * wave(p, 17.0)))
             .collect();
-        let mass = vec![1000.0 * dx * dx * dx; pos.len()];
+        let mass = vec![(1000.0 * dx * dx * dx) as f32; pos.len()];
         let wall_rho: Vec<_> = walls
             .iter()
             .map(|p| stored(1001.0 + wave(p, 11.0)))
             .collect();
-        let wall_mass = vec![1000.0 * dx * dx * dx; walls.len()];
+        let wall_mass = vec![(1000.0 * dx * dx * dx) as f32; walls.len()];
         let view = |pos, vel, stored, mass| SetView {
             pos,
             vel,
@@ -826,7 +826,7 @@ mod tests {
         let (drho2, acc2) = split_rates(&rates);
         assert_eq!(drho, &drho2[..]);
         assert_eq!(acc, &acc2[..]);
-        let volume: Vec<f64> = (0..n).map(|i| f.mass[i] / f.rho(i)).collect();
+        let volume: Vec<f64> = (0..n).map(|i| f.mass(i) / f.rho(i)).collect();
         let down = terms.gravity.normalize();
         let plain = crate::free_surface::plain_surface_sums(
             &sets.kernel,
@@ -834,7 +834,7 @@ mod tests {
             f.pos,
             &volume,
             b.pos,
-            |w| b.mass[w] / b.rho(w),
+            |w| b.mass(w) / b.rho(w),
             &down,
         );
         let (mut inner, mut outer, mut on_walls) = (0, 0, 0);
@@ -909,14 +909,14 @@ mod tests {
             let mut pair = |j: usize, set: &SetView<'_>, rab: Vec3, r2: f64, wall: bool| {
                 let grad = k.grad_factor(r2.sqrt());
                 let vab = if wall { *va } else { va - set.vel(j) };
-                let mut term = continuity::pair_rate(set.mass[j], &vab, &rab, grad);
+                let mut term = continuity::pair_rate(set.mass(j), &vab, &rab, grad);
                 if let (Some(d), false) = (diffusion, wall) {
-                    term += d.pair(me.rho, set.rho(j), set.mass[j], &rab, r2, grad);
+                    term += d.pair(me.rho, set.rho(j), set.mass(j), &rab, r2, grad);
                 }
                 rate += term;
                 rate_scale += term.abs();
                 let other = Neighbour {
-                    mass: set.mass[j],
+                    mass: set.mass(j),
                     rho: set.rho(j),
                     p_over_rho2: set.p_over_rho2(j),
                 };
@@ -928,7 +928,7 @@ mod tests {
                 let (p, v) = terms.pair_factors(me, other, r2, grad, vab.dot(&rab), mu);
                 force += rab * (v - p);
                 force_scale += (rab * (v - p)).norm();
-                let m_v = f.mass[a] * va;
+                let m_v = f.mass(a) * va;
                 for (k, term) in [m_v.dot(&(-rab * p)), m_v.dot(&(rab * v))]
                     .into_iter()
                     .enumerate()

@@ -117,12 +117,15 @@ pub(crate) fn slab_on_a_floor<K: SmoothingKernel>(
 
 /// Raises to `rho0` the density of every particle whose kernel sum is below
 /// `beta` and whose density is below `rho0`; returns how many it raised.
-pub fn floor_surface_density(rho: &mut [f64], sums: &[f64], beta: f64, rho0: f64) -> usize {
-    rho.par_iter_mut()
+/// The densities are the fluid's stored deviations from rho0
+/// ([`crate::particles::FluidParticles::rho_deviation`]).
+pub fn floor_surface_density(deviation: &mut [f32], sums: &[f64], beta: f64) -> usize {
+    deviation
+        .par_iter_mut()
         .zip(sums)
-        .map(|(r, &s)| {
-            if s < beta && *r < rho0 {
-                *r = rho0;
+        .map(|(d, &s)| {
+            if s < beta && *d < 0.0 {
+                *d = 0.0;
                 1
             } else {
                 0
@@ -160,21 +163,22 @@ mod tests {
         assert!(at(5) > 0.7 && at(5) < 0.85, "top layer: {}", at(5));
         // One spacing further down the support is as good as whole.
         assert!(at(4) > 0.97, "second layer: {}", at(4));
-        let mut rho = vec![999.0; fluid.len()];
-        let raised = floor_surface_density(&mut rho, &sums, 0.97, 1000.0);
+        // Deviations from rho0: 1 kg/m^3 below it.
+        let mut rho = vec![-1.0; fluid.len()];
+        let raised = floor_surface_density(&mut rho, &sums, 0.97);
         assert!(raised > 0);
         for (i, p) in fluid.iter().enumerate() {
             let inner = (0.3..1.0).contains(&p.x) && (0.3..1.0).contains(&p.y) && p.z < 0.35;
             if inner {
-                assert_eq!(rho[i], 999.0, "interior particle at {p:?}");
+                assert_eq!(rho[i], -1.0, "interior particle at {p:?}");
             }
             if p.z > 0.5 {
-                assert_eq!(rho[i], 1000.0, "top particle at {p:?}");
+                assert_eq!(rho[i], 0.0, "top particle at {p:?}");
             }
         }
         // Compression is left alone.
-        let mut rho = vec![1001.0; fluid.len()];
-        assert_eq!(floor_surface_density(&mut rho, &sums, 0.97, 1000.0), 0);
-        assert!(rho.iter().all(|&r| r == 1001.0));
+        let mut rho = vec![1.0; fluid.len()];
+        assert_eq!(floor_surface_density(&mut rho, &sums, 0.97), 0);
+        assert!(rho.iter().all(|&r| r == 1.0));
     }
 }

@@ -16,7 +16,8 @@ pub struct SetView<'a> {
     pub pos: &'a [Vec3],
     /// Empty for walls, which do not move.
     pub vel: &'a [Vec3f],
-    pub mass: &'a [f64],
+    /// Stored in f32 ([`crate::particles`]).
+    pub mass: &'a [f32],
     /// Densities and P / rho^2 (the latter for momentum only).
     pub density: Densities<'a>,
 }
@@ -26,6 +27,11 @@ impl SetView<'_> {
     #[inline(always)]
     pub fn vel(&self, j: usize) -> Vec3 {
         load_velocity(&self.vel[j])
+    }
+    /// Mass of particle `j`.
+    #[inline(always)]
+    pub fn mass(&self, j: usize) -> f64 {
+        self.mass[j] as f64
     }
     /// Density of particle `j`.
     #[inline(always)]

@@ -21,7 +21,7 @@
 //!     tensile_correction: None, free_surface_floor: None, bed_friction: None,
 //! };
 //! let (lo, hi) = (Vec3::zeros(), Vec3::new(0.5, 0.3, 0.5));
-//! let mut fluid = FluidParticles::default();
+//! let mut fluid = FluidParticles::new(1000.0);
 //! fluid.push_lattice(&setup::lattice_box(lo, Vec3::new(0.2, 0.3, 0.3), dx), dx, |p| {
 //!     setup::hydrostatic_density(&eos, 9.81, 0.3 - p.z)
 //! });
@@ -68,5 +68,6 @@ pub use kernel::KernelKind;
 pub use momentum::CLEARY_XI_3D;
 pub use params::{SchemeParams, TensileCorrection, TimeStepFactors};
 pub use particles::{BoundaryParticles, FluidParticles, Vec3};
+pub use predicted_state::Vec3f;
 pub use simulation::{EnergyBudget, Simulation, SimulationState, StageTimes, StepReport};
 pub use time_step::Limiter;

@@ -162,7 +162,7 @@ impl Candidates {
 /// bounds check per field. Walls have no velocity (`vel` is empty).
 pub struct Fields<'a> {
     pub vel: &'a [Vec3f],
-    pub mass: &'a [f64],
+    pub mass: &'a [f32],
     /// Densities and P / rho^2.
     pub density: Densities<'a>,
     last: usize,
@@ -193,10 +193,11 @@ impl<'a> Fields<'a> {
     }
 }
 
-/// One f64 of each of four particles: `values[j[l]]` in lane l.
+/// One value (f64, or f32 read as f64) of each of four particles:
+/// `values[j[l]]` in lane l.
 #[inline(always)]
-pub fn lanes_of(values: &[f64], j: [usize; LANES]) -> F64x4 {
-    F64x4(j.map(|j| values[j]))
+pub fn lanes_of<T: Copy + Into<f64>>(values: &[T], j: [usize; LANES]) -> F64x4 {
+    F64x4(j.map(|j| values[j].into()))
 }
 
 /// One stored velocity of each of four particles, as a vector of lanes.

@@ -1,8 +1,13 @@
 //! Particle storage: structure of arrays, fluid and boundary kept apart.
 //!
-//! Positions and velocities are f64 (`nalgebra::Vector3<f64>`), so a 5 m
-//! particle 15 km from the origin still resolves sub-micrometre increments.
+//! Positions are f64 (`nalgebra::Vector3<f64>`), so a 5 m particle 15 km
+//! from the origin still resolves sub-micrometre increments. The fluid's
+//! velocities, densities and masses are stored in f32 (densities as their
+//! deviation from rho0) and read back as f64: 48 bytes per fluid particle
+//! instead of 68. The arithmetic stays f64; what the rounding costs is in
+//! [`crate::predicted_state`] and the README (Performance).
 
+use crate::predicted_state::{Vec3f, load_velocity, store_velocity};
 use crate::simd::F64x4;
 use nalgebra::Vector3;
 
@@ -11,21 +16,111 @@ pub type Vec3 = Vector3<f64>;
 /// Moving fluid particles. Every array has the same length; `id` is stable
 /// across the cell sorting that reorders the others each step (32 bits: the
 /// cell sort's permutation already limits a run to 2^32 particles).
-#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+///
+/// Velocities, densities and masses are stored in f32: read them as f64
+/// through [`FluidParticles::vel_at`], [`FluidParticles::rho_at`] and
+/// [`FluidParticles::mass_at`]. A density is kept as its deviation from
+/// `rho0`, the reference density it was built with: near 1000 kg/m^3 an
+/// f32 density would resolve only 6e-5 kg/m^3, its deviation about 60
+/// times finer.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct FluidParticles {
     pub id: Vec<u32>,
     pub pos: Vec<Vec3>,
-    pub vel: Vec<Vec3>,
-    pub rho: Vec<f64>,
-    pub mass: Vec<f64>,
+    pub vel: Vec<Vec3f>,
+    /// rho - rho0 [kg/m^3].
+    pub rho_deviation: Vec<f32>,
+    pub mass: Vec<f32>,
+    /// The reference density the deviations are from [kg/m^3].
+    pub rho0: f64,
 }
 
 impl FluidParticles {
+    /// No particles yet; densities will be kept as deviations from `rho0`
+    /// (the equation of state's reference density keeps them finest).
+    pub fn new(rho0: f64) -> Self {
+        Self {
+            id: Vec::new(),
+            pos: Vec::new(),
+            vel: Vec::new(),
+            rho_deviation: Vec::new(),
+            mass: Vec::new(),
+            rho0,
+        }
+    }
+
+    /// No particles, with this set's reference density.
+    pub fn empty_like(&self) -> Self {
+        Self::new(self.rho0)
+    }
+
     pub fn len(&self) -> usize {
         self.pos.len()
     }
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
+    }
+
+    /// Velocity of particle `i`.
+    #[inline(always)]
+    pub fn vel_at(&self, i: usize) -> Vec3 {
+        load_velocity(&self.vel[i])
+    }
+    /// Density of particle `i`.
+    #[inline(always)]
+    pub fn rho_at(&self, i: usize) -> f64 {
+        self.rho0 + self.rho_deviation[i] as f64
+    }
+    /// Mass of particle `i`.
+    #[inline(always)]
+    pub fn mass_at(&self, i: usize) -> f64 {
+        self.mass[i] as f64
+    }
+    /// Sets the velocity of particle `i` (rounded to f32).
+    #[inline(always)]
+    pub fn set_vel(&mut self, i: usize, v: &Vec3) {
+        self.vel[i] = store_velocity(v);
+    }
+    /// Sets the density of particle `i` (its deviation rounded to f32).
+    #[inline(always)]
+    pub fn set_rho(&mut self, i: usize, rho: f64) {
+        self.rho_deviation[i] = self.store_rho(rho);
+    }
+    /// The stored form of density `rho`.
+    #[inline(always)]
+    pub fn store_rho(&self, rho: f64) -> f32 {
+        (rho - self.rho0) as f32
+    }
+
+    /// Every particle's density, in order.
+    pub fn densities(&self) -> Vec<f64> {
+        (0..self.len()).map(|i| self.rho_at(i)).collect()
+    }
+    /// Every particle's velocity, in order.
+    pub fn velocities(&self) -> Vec<Vec3> {
+        self.vel.iter().map(load_velocity).collect()
+    }
+
+    /// Keeps the densities as deviations from `rho0` instead (to f32
+    /// rounding of the new deviations).
+    pub fn rebase(&mut self, rho0: f64) {
+        if rho0 == self.rho0 {
+            return;
+        }
+        let old = self.rho0;
+        for d in &mut self.rho_deviation {
+            *d = (old + *d as f64 - rho0) as f32;
+        }
+        self.rho0 = rho0;
+    }
+
+    /// Adds one particle.
+    pub fn push(&mut self, id: u32, pos: Vec3, vel: &Vec3, rho: f64, mass: f64) {
+        self.id.push(id);
+        self.pos.push(pos);
+        self.vel.push(store_velocity(vel));
+        self.rho_deviation.push(self.store_rho(rho));
+        self.mass.push(mass as f32);
     }
 
     /// Adds particles at rest with density `rho` and mass `rho dx^3`, the mass that
@@ -45,11 +140,7 @@ impl FluidParticles {
         for p in positions {
             let r = rho(p);
             let id = u32::try_from(self.pos.len()).expect("fewer than 2^32 fluid particles");
-            self.id.push(id);
-            self.pos.push(*p);
-            self.vel.push(Vec3::zeros());
-            self.rho.push(r);
-            self.mass.push(r * volume);
+            self.push(id, *p, &Vec3::zeros(), r, r * volume);
         }
     }
 
@@ -60,16 +151,17 @@ impl FluidParticles {
     pub(crate) fn permute(&mut self, order: &[u32], buffer: &mut [u64]) {
         gather_through(&mut self.id, order, buffer);
         permute_pairs_in_place(&mut self.pos, &mut self.vel, order, buffer);
-        gather_through(&mut self.rho, order, buffer);
+        gather_through(&mut self.rho_deviation, order, buffer);
         gather_through(&mut self.mass, order, buffer);
     }
 
     /// Moves every particle of `other` to the end.
     pub(crate) fn append(&mut self, mut other: FluidParticles) {
+        other.rebase(self.rho0);
         self.id.append(&mut other.id);
         self.pos.append(&mut other.pos);
         self.vel.append(&mut other.vel);
-        self.rho.append(&mut other.rho);
+        self.rho_deviation.append(&mut other.rho_deviation);
         self.mass.append(&mut other.mass);
     }
 
@@ -82,7 +174,7 @@ impl FluidParticles {
         filter(&mut self.id, keep);
         filter(&mut self.pos, keep);
         filter(&mut self.vel, keep);
-        filter(&mut self.rho, keep);
+        filter(&mut self.rho_deviation, keep);
         filter(&mut self.mass, keep);
     }
 }
@@ -93,7 +185,7 @@ pub(crate) const PARALLEL_GATHER_MIN: usize = 1 << 15;
 
 /// Reorders `v` by `order` (new index i takes old index order[i]) through
 /// `buffer`, a free array at least as long (taken as elements of 8 bytes or
-/// fewer: f64, u32), copied back: no array is allocated.
+/// fewer: f64, f32, u32), copied back: no array is allocated.
 pub(crate) fn gather_through<T: bytemuck::Pod + Send + Sync>(
     v: &mut [T],
     order: &[u32],
@@ -120,7 +212,7 @@ fn gather_into<T: Send>(out: &mut [T], order: &[u32], value: impl Fn(usize) -> T
 
 /// Reorders `a` and `b` together by `order` (as [`gather_through`]) in
 /// place, cycle by cycle, with one bit per element of `buffer` to mark
-/// those done: the vectors (24 bytes each) need no array of their own.
+/// those done: the vectors (24 and 12 bytes) need no array of their own.
 /// One thread, but each element is moved once, and the cycles of a re-sort
 /// are short (particles move little between two sorts).
 fn permute_pairs_in_place<A: Copy, B: Copy>(
@@ -177,7 +269,8 @@ pub(crate) fn gather_records_through(v: &mut [F64x4], order: &[u32], buffer: &mu
 pub struct BoundaryParticles {
     pub pos: Vec<Vec3>,
     pub rho: Vec<f64>,
-    pub mass: Vec<f64>,
+    /// Stored in f32, as the fluid's are.
+    pub mass: Vec<f32>,
     /// From each particle to its mirror image across the wall surface, into
     /// the fluid: twice its distance to the surface along the surface's
     /// normal (mDBC's ghost node). Zero where the scene gives none; only
@@ -214,7 +307,7 @@ impl BoundaryParticles {
         for (p, ghost) in particles {
             self.pos.push(p);
             self.rho.push(rho0);
-            self.mass.push(rho0 * volume);
+            self.mass.push((rho0 * volume) as f32);
             self.ghost.push(ghost);
         }
     }

@@ -16,9 +16,9 @@
 //!   the scheme's own error (the quick validation's errors move by at most
 //!   a few per cent of themselves).
 //!
-//! Positions and masses stay f64: the positions because a 5 m particle
-//! 15 km from the origin must still resolve its drift, the masses because
-//! they are read straight from the fluid's own arrays.
+//! Positions stay f64: a 5 m particle 15 km from the origin must still
+//! resolve its drift. The masses are the fluid's and the walls' own (f32
+//! too: [`crate::particles`]).
 
 use crate::particles::Vec3;
 use crate::simd::{F64x4, LANES, Real};

@@ -4,21 +4,23 @@
 //! rate evaluation per step:
 //!
 //! 1. `time_step`: dt from the current state (acoustic, force, viscous criteria);
-//! 2. `integrate` (first half): v += dt/2 a, rho += dt/2 drho/dt; x += dt v;
+//! 2. `integrate` (first half): rho += dt/2 drho/dt; x += dt v', with
+//!    v' = v + dt/2 a (v itself is kicked only once the step is healthy);
 //! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
-//! 5. `wall_density`: at the predicted state v + dt/2 a, rho + dt/2 drho/dt,
+//! 5. `wall_density`: at the predicted state v' + dt/2 a, rho + dt/2 drho/dt,
 //!    extrapolated and mDBC walls take their density from the fluid;
 //!    pressures from eq. (5);
 //! 6. `fluid_rates`: continuity (eq. 3, with optional density diffusion) and
 //!    momentum (eq. 4) of the fluid at the same predicted state, and every
 //!    active wall particle's continuity rate (eq. 3), in one pass over the
 //!    fluid's pairs ([`crate::fluid_rates`]);
-//! 7. `integrate` (second half): v += dt/2 a_new, rho += dt/2 drho_new;
-//! 8. `diagnostics`: NaN and density-band checks; on failure the state goes
-//!    back to the start of the step, to rounding, without a copy of it
-//!    (`StepStart`), its rates are evaluated afresh there, and the failing
-//!    state is kept for output.
+//! 7. `integrate` (second half): rho += dt/2 drho_new, and the end's
+//!    velocity v' + dt/2 a_new;
+//! 8. `diagnostics`: NaN and density-band checks, and only then the new
+//!    velocities written; on failure the state goes back to the start of
+//!    the step, without a copy of it (`StepStart`), its rates are
+//!    evaluated afresh there, and the failing state is kept for output.
 
 use crate::bed_friction::{BedFriction, add_bed_friction};
 use crate::boundary_model::{
@@ -39,7 +41,7 @@ use crate::particles::{
     BoundaryParticles, FluidParticles, Vec3, gather_records_through, gather_through,
 };
 use crate::predicted_state::{
-    Densities, Predicted, PredictedDensity, load_velocity, store_velocity,
+    Densities, Predicted, PredictedDensity, Vec3f, load_velocity, store_velocity,
 };
 use crate::reduce::{first_where, max_by, sum_by};
 use crate::scatter::update_at;
@@ -282,28 +284,45 @@ fn pair_sets<'a, K: SmoothingKernel>(
 }
 
 /// What a step keeps to go back to its start when it goes unstable, short
-/// of a copy of the fluid (72 bytes per particle).
+/// of a copy of the fluid (48 bytes per particle).
 ///
-/// Kick-drift-kick leaves the start in what the step holds anyway: with v'
-/// the half-kicked velocity (in the state until the second kick, and
-/// recovered from it as v - dt/2 a after), the prediction v' + dt/2 a_start
-/// (which the rates were evaluated at) gives v_start = 2 v' - v_pred, and
-/// x_start = x - dt v'. Both come back to rounding, not bit for bit: x to a
-/// few units in the last place of dt v, v to the f32 rounding of the stored
-/// prediction (about 6e-8 of v_pred: `predicted_state`). The density is kept as it was
-/// (8 bytes per particle): the prediction's is clamped at the surface and
-/// the end's is floored, so neither gives it back. The boundary densities a
-/// step changes are few (the active boundary): an undo log in the
-/// simulation. The rates are not kept (32 bytes per particle): a restored
-/// state gets them evaluated afresh, as a new run's first state does.
-#[derive(Clone, Debug, Default)]
+/// The step leaves the start in what it holds anyway:
+/// - the velocities v are not written until the step is found healthy
+///   (the drift and the end are computed from v and the rates);
+/// - the drift moved each particle by dt v', with v' the mean of v and the
+///   stored prediction v_pred = v + dt a_start ([`drift_velocity`]), which
+///   is recomputed bit for bit from what the step keeps: x_start = x - dt v'
+///   to a unit or two in the last place of x;
+/// - the density is kept as it was (4 bytes per particle, the fluid's own
+///   f32 deviation): the step kicks it in place;
+/// - the boundary densities a step changes are few (the active boundary):
+///   an undo log in the simulation;
+/// - the rates are not kept (32 bytes per particle): a restored state gets
+///   them evaluated afresh, as a new run's first state does.
+#[derive(Clone, Debug)]
 struct StepStart {
-    /// Each fluid particle's density at the start of the step, in the
-    /// fluid's current order (sorted and thinned with it).
-    rho: Vec<f64>,
+    /// Each fluid particle's stored density deviation at the start of the
+    /// step, in the fluid's current order (sorted and thinned with it).
+    rho: Vec<f32>,
     /// The fluid this step's outflow removed, as it was at the step's start.
     removed: FluidParticles,
     totals: Totals,
+}
+
+/// v_pred = v + dt a, stored: the velocity the rates are evaluated at
+/// (`Simulation::predict`), and the drift's other half ([`drift_velocity`]).
+#[inline(always)]
+fn predicted_velocity(v: &Vec3f, rate: &F64x4, dt: f64) -> Vec3f {
+    let [_, ax, ay, az] = rate.0;
+    store_velocity(&(load_velocity(v) + Vec3::new(ax, ay, az) * dt))
+}
+
+/// The velocity a step drifts by, v' = v + dt/2 a, taken as the mean of v
+/// and the stored v_pred = v + dt a: both are kept through the step, so a
+/// failed step recomputes it exactly (`StepStart`).
+#[inline(always)]
+fn drift_velocity(v: &Vec3f, v_pred: &Vec3f) -> Vec3 {
+    0.5 * (load_velocity(v) + load_velocity(v_pred))
 }
 
 /// The simulated time and what the run has accumulated: a failed step
@@ -399,8 +418,16 @@ impl Simulation {
         let lattice = CellLattice::new(domain.min, domain.max, 2.0 * params.h);
         let (grid, order) = NeighbourGrid::new(lattice, &boundary.pos);
         boundary.permute(&order);
+        let mut fluid = fluid;
+        // Deviations from the equation of state's rho0 are the finest.
+        fluid.rebase(params.eos.rho0);
         let n = fluid.len();
-        let mass_initial = sum_by(n, |i| fluid.mass[i]);
+        let mass_initial = sum_by(n, |i| fluid.mass_at(i));
+        let start = StepStart {
+            rho: Vec::new(),
+            removed: fluid.empty_like(),
+            totals: Totals::default(),
+        };
         let mut sim = Self {
             params,
             fluid,
@@ -420,7 +447,7 @@ impl Simulation {
             surface_sums: Vec::new(),
             surface_clamped: Vec::new(),
             boundary_undo: Vec::new(),
-            start: StepStart::default(),
+            start,
             totals: Totals::default(),
             steps: 0,
             mass_initial,
@@ -485,7 +512,7 @@ impl Simulation {
 
         self.keep_step_start();
         let t = Instant::now();
-        self.half_kick(dt);
+        self.half_kick_densities(dt);
         self.drift(dt);
         self.times.integrate += t.elapsed();
 
@@ -514,7 +541,7 @@ impl Simulation {
 
         let t = Instant::now();
         self.integrate_energy(dt, power_before);
-        self.half_kick(dt);
+        self.half_kick_densities(dt);
         self.floor_free_surface();
         self.totals.time += dt;
         self.steps += 1;
@@ -523,15 +550,18 @@ impl Simulation {
         self.times.integrate += t.elapsed();
 
         let t = Instant::now();
-        let health = self.check_health();
+        let health = self.check_health(dt);
         self.times.diagnostics += t.elapsed();
         if let Err(e) = health {
             self.steps -= 1;
             return Err(self.return_to_step_start(dt, e, true));
         }
+        let t = Instant::now();
+        self.kick_velocities(dt);
+        self.times.integrate += t.elapsed();
         // Empty between steps (its allocation is kept for the next).
         self.start.rho.clear();
-        self.start.removed = FluidParticles::default();
+        self.start.removed = self.fluid.empty_like();
         Ok(StepReport {
             dt,
             limiter,
@@ -544,8 +574,8 @@ impl Simulation {
     fn keep_step_start(&mut self) {
         let start = &mut self.start;
         start.rho.clear();
-        start.rho.par_extend(self.fluid.rho.par_iter());
-        start.removed = FluidParticles::default();
+        start.rho.par_extend(self.fluid.rho_deviation.par_iter());
+        start.removed = self.fluid.empty_like();
         start.totals = self.totals;
     }
 
@@ -572,34 +602,30 @@ impl Simulation {
     /// failed step ([`StepStart`]), keeps the failing state for output, and
     /// evaluates the rates at the start again so that the simulation is
     /// whole: it can be saved or stepped on. `kicked`: the second half-kick
-    /// was applied (the fluid holds the step's end, not v').
+    /// of the densities was applied.
     fn return_to_step_start(&mut self, dt: f64, error: SphError, kicked: bool) -> SphError {
         let half = 0.5 * dt;
+        // The end the step would have reached, for output.
         let mut failed = self.fluid.clone();
-        if !kicked {
-            // The end the step would have reached, for output.
-            for (i, (v, r)) in failed.vel.iter_mut().zip(&mut failed.rho).enumerate() {
-                *v += self.rates.acc(i) * half;
-                *r += self.rates.drho(i) * half;
+        for i in 0..failed.len() {
+            let end = self.end_velocity(i, dt);
+            failed.set_vel(i, &end);
+            if !kicked {
+                let rho = failed.rho_at(i) + self.rates.drho(i) * half;
+                failed.set_rho(i, rho);
             }
         }
         self.failed = Some(failed);
         let f = &mut self.fluid;
-        (&mut f.pos, &mut f.vel, &mut f.rho)
+        (&mut f.pos, &mut f.rho_deviation)
             .into_par_iter()
-            .zip((&self.pred.vel, &self.start.rho, &self.rates.fluid))
-            .for_each(|((x, v, rho), (v_pred, rho_start, rate))| {
-                if kicked {
-                    let [_, ax, ay, az] = rate.0;
-                    *v -= Vec3::new(ax, ay, az) * half;
-                }
-                // v is v' now: x = x_start + dt v', v_pred = v' + dt/2 a_start
-                // (to f32 rounding: `predicted_state`).
-                *x -= *v * dt;
-                *v -= load_velocity(v_pred) - *v;
+            .zip((&f.vel, &self.pred.vel, &self.start.rho))
+            .for_each(|((x, rho), (v, v_pred, rho_start))| {
+                // The velocity is the start's still (`StepStart`).
+                *x -= drift_velocity(v, v_pred) * dt;
                 *rho = *rho_start;
             });
-        let removed = std::mem::take(&mut self.start.removed);
+        let removed = std::mem::replace(&mut self.start.removed, self.fluid.empty_like());
         self.fluid.append(removed);
         self.start.rho.clear();
         for &(i, rho) in self.boundary_undo.iter().rev() {
@@ -636,15 +662,15 @@ impl Simulation {
         };
         let (sums, clamped) = (&self.volume_sums, &self.surface_clamped);
         let eos = self.params.eos;
-        let (rho, mass) = (&self.fluid.rho, &self.fluid.mass);
-        let taken = sum_by(rho.len(), |i| {
-            if sums[i] < beta && rho[i] < eos.rho0 && !clamped[i] {
-                mass[i] * elastic_energy_per_mass(&eos, rho[i])
+        let f = &self.fluid;
+        let taken = sum_by(f.len(), |i| {
+            if sums[i] < beta && f.rho_deviation[i] < 0.0 && !clamped[i] {
+                f.mass_at(i) * elastic_energy_per_mass(&eos, f.rho_at(i))
             } else {
                 0.0
             }
         });
-        let raised = floor_surface_density(&mut self.fluid.rho, sums, beta, eos.rho0);
+        let raised = floor_surface_density(&mut self.fluid.rho_deviation, sums, beta);
         self.totals.energy.free_surface_floor += taken;
         tracing::trace!(raised, taken, "free-surface density floor");
     }
@@ -692,7 +718,7 @@ impl Simulation {
             let (c, vel) = (old.sound_speed, &self.fluid.vel);
             let calling = vel
                 .par_iter()
-                .filter(|v| rule.raised(c, v.norm()).is_some())
+                .filter(|v| rule.raised(c, load_velocity(v).norm()).is_some())
                 .count();
             if calling <= ignored {
                 return;
@@ -730,10 +756,11 @@ impl Simulation {
     /// sum m e(rho) of the fluid and of the boundary particles [J].
     fn elastic_energies(&self) -> (f64, f64) {
         let (f, b, eos) = (&self.fluid, &self.boundary, &self.params.eos);
-        let elastic = |m: &[f64], rho: &[f64]| {
-            sum_by(m.len(), |i| m[i] * elastic_energy_per_mass(eos, rho[i]))
-        };
-        (elastic(&f.mass, &f.rho), elastic(&b.mass, &b.rho))
+        let elastic = |m: f64, rho: f64| m * elastic_energy_per_mass(eos, rho);
+        (
+            sum_by(f.len(), |i| elastic(f.mass_at(i), f.rho_at(i))),
+            sum_by(b.len(), |i| elastic(b.mass[i] as f64, b.rho[i])),
+        )
     }
 
     fn time_step(&self, v_max: f64) -> (f64, Limiter) {
@@ -750,17 +777,16 @@ impl Simulation {
         )
     }
 
-    fn half_kick(&mut self, dt: f64) {
+    /// Half a kick of the densities, rho += dt/2 drho/dt (the fluid's and
+    /// the dynamic walls'); the velocities are kicked once, at the end
+    /// ([`Simulation::kick_velocities`]).
+    fn half_kick_densities(&mut self, dt: f64) {
         let half = 0.5 * dt;
         let rates = &self.rates.fluid;
-        (&mut self.fluid.vel, &mut self.fluid.rho)
+        (&mut self.fluid.rho_deviation)
             .into_par_iter()
             .zip(rates)
-            .for_each(|((v, r), rate)| {
-                let [d, ax, ay, az] = rate.0;
-                *v += Vec3::new(ax, ay, az) * half;
-                *r += d * half;
-            });
+            .for_each(|(d, rate)| *d = (*d as f64 + rate.0[0] * half) as f32);
         if !self.params.boundary.integrates_wall_density() {
             return;
         }
@@ -775,13 +801,36 @@ impl Simulation {
         update_at(rated, rho, |i, r| (r + drho[i] * half).max(rho0));
     }
 
+    /// x += dt v', v' = v + dt/2 a ([`drift_velocity`]).
     fn drift(&mut self, dt: f64) {
-        let vel = &self.fluid.vel;
+        let (vel, rates) = (&self.fluid.vel, &self.rates.fluid);
         self.fluid
             .pos
             .par_iter_mut()
-            .zip(vel)
-            .for_each(|(x, v)| *x += v * dt);
+            .zip((vel, rates))
+            .for_each(|(x, (v, rate))| {
+                *x += drift_velocity(v, &predicted_velocity(v, rate, dt)) * dt;
+            });
+    }
+
+    /// The velocity at the end of the step, v' + dt/2 a_new, of fluid
+    /// particle `i` (once the rates at the end are in).
+    #[inline(always)]
+    fn end_velocity(&self, i: usize, dt: f64) -> Vec3 {
+        drift_velocity(&self.fluid.vel[i], &self.pred.vel[i]) + self.rates.acc(i) * (0.5 * dt)
+    }
+
+    /// The step's end: every velocity to v' + dt/2 a_new, once the step has
+    /// been found healthy.
+    fn kick_velocities(&mut self, dt: f64) {
+        let half = 0.5 * dt;
+        (&mut self.fluid.vel)
+            .into_par_iter()
+            .zip((&self.pred.vel, &self.rates.fluid))
+            .for_each(|(v, (v_pred, rate))| {
+                let [_, ax, ay, az] = rate.0;
+                *v = store_velocity(&(drift_velocity(v, v_pred) + Vec3::new(ax, ay, az) * half));
+            });
     }
 
     /// Removes fluid outside the domain or inside the sink; returns how many.
@@ -806,9 +855,12 @@ impl Simulation {
         let removed = fate.iter().filter(|f| **f != 0).count();
         if removed > 0 {
             // Summed in index order: deterministic.
-            for (i, (f, m)) in fate.iter().zip(&self.fluid.mass).enumerate() {
+            for (i, f) in fate.iter().enumerate() {
+                let m = self.fluid.mass_at(i);
                 if *f != 0 {
-                    self.totals.energy.removed += self.particle_energy(i);
+                    // At the state it left in: x, v', rho'.
+                    let v = self.drift_velocity_now(i, dt);
+                    self.totals.energy.removed += self.particle_energy_at(i, &v);
                 }
                 match f {
                     1 => {
@@ -822,15 +874,15 @@ impl Simulation {
                     _ => {}
                 }
             }
-            let (f, start) = (&self.fluid, &mut self.start);
-            for i in (0..f.len()).filter(|&i| fate[i] != 0) {
-                // As in `return_to_step_start`, from v' = v_start + dt/2 a_start.
-                let v_start = f.vel[i] - self.rates.acc(i) * (0.5 * dt);
-                start.removed.id.push(f.id[i]);
-                start.removed.pos.push(f.pos[i] - f.vel[i] * dt);
-                start.removed.vel.push(v_start);
-                start.removed.rho.push(start.rho[i]);
-                start.removed.mass.push(f.mass[i]);
+            for i in (0..self.fluid.len()).filter(|&i| fate[i] != 0) {
+                // As in `return_to_step_start`: v is still the start's.
+                let x_start = self.fluid.pos[i] - self.drift_velocity_now(i, dt) * dt;
+                let (f, removed) = (&self.fluid, &mut self.start.removed);
+                removed.id.push(f.id[i]);
+                removed.pos.push(x_start);
+                removed.vel.push(f.vel[i]);
+                removed.rho_deviation.push(self.start.rho[i]);
+                removed.mass.push(f.mass[i]);
             }
             let keep: Vec<bool> = fate.iter().map(|f| *f == 0).collect();
             self.fluid.retain(&keep);
@@ -866,8 +918,9 @@ impl Simulation {
         self.times.neighbour_grid += t.elapsed();
     }
 
-    /// The state the rates are evaluated at: v + dt/2 a, rho + dt/2 drho/dt
-    /// (v and rho already hold the half-kicked values), and P / rho^2 there;
+    /// The state the rates are evaluated at: v + dt a (v is still the
+    /// step's start), rho + dt/2 drho/dt (rho already holds the half-kicked
+    /// value), and P / rho^2 there;
     /// for walls whose density is a state (dynamic, and mDBC where it falls
     /// back to dynamic) also theirs, before
     /// [`Simulation::set_boundary_density_from_fluid`] sets the others.
@@ -879,13 +932,17 @@ impl Simulation {
         let pred = &mut self.pred;
         pred.vel.resize(n, Default::default());
         pred.fluid.resize(n, PredictedDensity::default());
+        let rho0 = self.fluid.rho0;
         (&mut pred.vel, &mut pred.fluid)
             .into_par_iter()
-            .zip((&self.fluid.vel, &self.fluid.rho, &self.rates.fluid))
-            .for_each(|((v_pred, stored), (v, rho, rate))| {
-                let [drho, ax, ay, az] = rate.0;
-                *v_pred = store_velocity(&(v + Vec3::new(ax, ay, az) * half));
-                let r = rho + drho * half;
+            .zip((
+                &self.fluid.vel,
+                &self.fluid.rho_deviation,
+                &self.rates.fluid,
+            ))
+            .for_each(|((v_pred, stored), (v, deviation, rate))| {
+                *v_pred = predicted_velocity(v, rate, dt);
+                let r = rho0 + *deviation as f64 + rate.0[0] * half;
                 *stored = PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r));
             });
         self.clamp_surface_tension();
@@ -1028,13 +1085,13 @@ impl Simulation {
         let viscous = fp.viscous;
         let fluid = fp.pressure
             + sum_by(n, |i| {
-                f.mass[i] * self.pred.fluid[i].p_over_rho2 as f64 * self.rates.drho(i)
+                f.mass_at(i) * self.pred.fluid[i].p_over_rho2 as f64 * self.rates.drho(i)
             });
         let active = &self.grid.active_boundary;
         let boundary = sum_by(active.len(), |k| {
             let i = active[k] as usize;
             let rate = self.rates.drho_boundary[i];
-            self.boundary.mass[i] * self.pred.boundary[i].p_over_rho2 as f64 * rate
+            self.boundary.mass[i] as f64 * self.pred.boundary[i].p_over_rho2 as f64 * rate
         });
         self.totals.energy.viscous_power = viscous;
         self.totals.energy.diffusion_power = fluid + boundary;
@@ -1050,44 +1107,52 @@ impl Simulation {
         e.wall_intake += 0.5 * dt * (wall + e.wall_power);
     }
 
-    /// Kinetic + potential + elastic energy of fluid particle i [J].
-    fn particle_energy(&self, i: usize) -> f64 {
+    /// Kinetic + potential + elastic energy of fluid particle i at
+    /// velocity `v` [J].
+    fn particle_energy_at(&self, i: usize, v: &Vec3) -> f64 {
         let (f, p) = (&self.fluid, &self.params);
-        f.mass[i]
-            * (0.5 * f.vel[i].norm_squared() - p.gravity.dot(&f.pos[i])
-                + elastic_energy_per_mass(&p.eos, f.rho[i]))
+        f.mass_at(i)
+            * (0.5 * v.norm_squared() - p.gravity.dot(&f.pos[i])
+                + elastic_energy_per_mass(&p.eos, f.rho_at(i)))
     }
 
-    fn check_health(&self) -> Result<(), SphError> {
+    /// v' of fluid particle `i` during a step, before its rate evaluation
+    /// ([`drift_velocity`]).
+    fn drift_velocity_now(&self, i: usize, dt: f64) -> Vec3 {
+        let v = &self.fluid.vel[i];
+        drift_velocity(v, &predicted_velocity(v, &self.rates.fluid[i], dt))
+    }
+
+    /// The step's end is sane: positions and the velocities it would
+    /// store finite, densities within the band.
+    fn check_health(&self, dt: f64) -> Result<(), SphError> {
         let (lo, hi) = self.params.density_band;
         let rho0 = self.params.eos.rho0;
         let f = &self.fluid;
+        let finite = |i: usize| {
+            let v = store_velocity(&self.end_velocity(i, dt));
+            f.pos[i].iter().all(|x| x.is_finite())
+                && v.iter().all(|x| x.is_finite())
+                && f.rho_deviation[i].is_finite()
+        };
         let bad = first_where(f.len(), |i| {
-            let r = f.rho[i] / rho0;
-            !(f.pos[i].iter().all(|x| x.is_finite())
-                && f.vel[i].iter().all(|x| x.is_finite())
-                && r >= lo
-                && r <= hi)
+            let r = f.rho_at(i) / rho0;
+            !(finite(i) && r >= lo && r <= hi)
         });
         match bad {
             None => Ok(()),
             Some(i) => {
-                let reason = if !f.pos[i]
-                    .iter()
-                    .chain(f.vel[i].iter())
-                    .all(|x| x.is_finite())
-                    || !f.rho[i].is_finite()
-                {
+                let reason = if !finite(i) {
                     format!(
                         "a non-finite state (velocity {:?}, density {})",
-                        f.vel[i].as_slice(),
-                        f.rho[i]
+                        self.end_velocity(i, dt).as_slice(),
+                        f.rho_at(i)
                     )
                 } else {
                     format!(
                         "density {:.2} kg/m^3 = {:.3} rho0, outside the band [{lo}, {hi}] rho0",
-                        f.rho[i],
-                        f.rho[i] / rho0
+                        f.rho_at(i),
+                        f.rho_at(i) / rho0
                     )
                 };
                 Err(SphError::Unstable {
@@ -1143,17 +1208,18 @@ impl Simulation {
     }
     /// Pressure of each fluid particle, eq. (5).
     pub fn fluid_pressure(&self) -> Vec<f64> {
+        let rho0 = self.fluid.rho0;
         self.fluid
-            .rho
+            .rho_deviation
             .par_iter()
-            .map(|&r| self.params.eos.pressure(r))
+            .map(|&d| self.params.eos.pressure(rho0 + d as f64))
             .collect()
     }
     pub fn mass_initial(&self) -> f64 {
         self.mass_initial
     }
     pub fn mass_now(&self) -> f64 {
-        sum_by(self.fluid.len(), |i| self.fluid.mass[i])
+        sum_by(self.fluid.len(), |i| self.fluid.mass_at(i))
     }
     pub fn mass_outflow(&self) -> f64 {
         self.totals.mass_outflow
@@ -1183,13 +1249,13 @@ impl Simulation {
     /// Kinetic energy sum m v^2 / 2 \[J\].
     pub fn kinetic_energy(&self) -> f64 {
         sum_by(self.fluid.len(), |i| {
-            0.5 * self.fluid.mass[i] * self.fluid.vel[i].norm_squared()
+            0.5 * self.fluid.mass_at(i) * self.fluid.vel_at(i).norm_squared()
         })
     }
     /// Potential energy sum -m g . x \[J\] (zero at the origin).
     pub fn potential_energy(&self) -> f64 {
         sum_by(self.fluid.len(), |i| {
-            -self.fluid.mass[i] * self.params.gravity.dot(&self.fluid.pos[i])
+            -self.fluid.mass_at(i) * self.params.gravity.dot(&self.fluid.pos[i])
         })
     }
     /// The energy budget now: kinetic + potential + elastic (fluid and
@@ -1227,7 +1293,7 @@ impl Simulation {
     }
     /// Largest fluid speed [m/s].
     pub fn max_speed(&self) -> f64 {
-        max_by(self.fluid.len(), |i| self.fluid.vel[i].norm())
+        max_by(self.fluid.len(), |i| self.fluid.vel_at(i).norm())
     }
 
     /// The largest fluid speed once the `ignored` fastest particles are left
@@ -1237,7 +1303,9 @@ impl Simulation {
         if ignored == 0 || ignored >= n {
             return v_max;
         }
-        let mut speeds: Vec<f64> = self.fluid.vel.par_iter().map(|v| v.norm()).collect();
+        let mut speeds: Vec<f64> = (self.fluid.vel.par_iter())
+            .map(|v| load_velocity(v).norm())
+            .collect();
         // The (ignored + 1)-th largest: the same value whatever the order.
         let (_, v, _) = speeds.select_nth_unstable_by(ignored, |a, b| b.total_cmp(a));
         *v
@@ -1267,7 +1335,7 @@ mod tests {
     fn collapsing_block(params: SchemeParams) -> Simulation {
         let dx = BLOCK_DX;
         let (lo, hi) = (Vec3::zeros(), Vec3::new(0.4, 0.2, 0.4));
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
         fluid.push_lattice(&block, dx, |_| 1000.0);
         let mut boundary = BoundaryParticles::default();
@@ -1286,10 +1354,10 @@ mod tests {
     fn the_wall_viscosity_factor_scales_the_drag_of_walls_and_nothing_else() {
         let dx = 0.05;
         let accelerate = |factor: f64| {
-            let mut fluid = FluidParticles::default();
+            let mut fluid = FluidParticles::new(1000.0);
             // Slightly compressed, so that the floor pushes it up too.
             fluid.push_lattice(&[Vec3::new(0.5, 0.5, dx / 2.0)], dx, |_| 1010.0);
-            fluid.vel[0] = Vec3::new(1.0, 0.0, 0.0);
+            fluid.set_vel(0, &Vec3::new(1.0, 0.0, 0.0));
             let mut floor = BoundaryParticles::default();
             let layers =
                 setup::lattice_box(Vec3::new(0.0, 0.0, -3.0 * dx), Vec3::new(1.0, 1.0, 0.0), dx);
@@ -1321,23 +1389,22 @@ mod tests {
         assert_eq!(p1.pressure, p0.pressure);
     }
 
-    /// `now` is `before` to rounding, particle by particle (by id, in any
-    /// order): positions to 1e-15 m in a 0.4 m tank, densities exactly, and
-    /// velocities to the f32 rounding of the predicted velocity they are
-    /// recovered from (`predicted_state`): 1e-7 of the flow's speed (plus
-    /// 1 cm/s for the step's own change from rest).
+    /// `now` is `before`, particle by particle (by id, in any order):
+    /// positions to rounding (1e-15 m in a 0.4 m tank), velocities,
+    /// densities and masses exactly.
     fn assert_same_state(now: &FluidParticles, before: &FluidParticles) {
         assert_eq!(now.len(), before.len());
+        assert_eq!(now.rho0, before.rho0);
         let index: std::collections::HashMap<u32, usize> =
             now.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
-        let v_max = before.vel.iter().fold(0.0f64, |m, v| m.max(v.norm()));
-        let v_tolerance = 1e-7 * (v_max + 0.01);
         for (j, id) in before.id.iter().enumerate() {
             let i = index[id];
             assert!((now.pos[i] - before.pos[j]).norm() < 1e-15, "particle {id}");
-            let v_error = (now.vel[i] - before.vel[j]).norm();
-            assert!(v_error < v_tolerance, "particle {id}: {v_error:e} m/s");
-            assert_eq!(now.rho[i], before.rho[j], "particle {id}");
+            assert_eq!(now.vel[i], before.vel[j], "particle {id}");
+            assert_eq!(
+                now.rho_deviation[i], before.rho_deviation[j],
+                "particle {id}"
+            );
             assert_eq!(now.mass[i], before.mass[j], "particle {id}");
         }
     }
@@ -1395,7 +1462,7 @@ mod tests {
             sim.step(1.0).unwrap();
         }
         let poisoned = 40;
-        sim.fluid.rho[poisoned] = f64::NAN;
+        sim.fluid.rho_deviation[poisoned] = f32::NAN;
         let before = sim.fluid.clone();
         let err = sim.step(1.0).unwrap_err();
         assert!(err.to_string().contains("non-finite rate"), "{err}");
@@ -1404,7 +1471,7 @@ mod tests {
         let id = before.id[poisoned];
         for f in [&mut now, &mut was] {
             let i = f.id.iter().position(|&j| j == id).unwrap();
-            f.rho[i] = 0.0;
+            f.rho_deviation[i] = 0.0;
         }
         assert_same_state(&now, &was);
         assert!(sim.take_failed_state().is_some());
@@ -1448,7 +1515,7 @@ mod tests {
         let tank = setup::tank_walls(lo, hi, dx, 3);
         let far = setup::lattice_box(Vec3::new(3.0, 0.0, 0.0), Vec3::new(4.0, 0.2, 0.15), dx);
         let run = |with_far: bool| {
-            let mut fluid = FluidParticles::default();
+            let mut fluid = FluidParticles::new(1000.0);
             let block = setup::lattice_box(lo, Vec3::new(0.2, 0.2, 0.3), dx);
             fluid.push_lattice(&block, dx, |_| 1000.0);
             let mut boundary = BoundaryParticles::default();
@@ -1468,7 +1535,7 @@ mod tests {
         };
         let (with, without) = (run(true), run(false));
         assert_eq!(with.fluid().pos, without.fluid().pos);
-        assert_eq!(with.fluid().rho, without.fluid().rho);
+        assert_eq!(with.fluid().rho_deviation, without.fluid().rho_deviation);
         assert!(with.active_boundary_mean() <= tank.len() as f64);
         let far_rho: Vec<f64> = with
             .boundary()
@@ -1532,7 +1599,7 @@ mod tests {
         const LAYERS: f64 = 2.0;
         let sheet = |friction: Option<f64>| {
             let (lo, hi) = (Vec3::zeros(), Vec3::new(2.0, 1.0, 0.3));
-            let mut fluid = FluidParticles::default();
+            let mut fluid = FluidParticles::new(1000.0);
             let lattice = setup::lattice_box(
                 Vec3::new(0.2, 0.2, 0.0),
                 Vec3::new(0.8, 0.8, LAYERS * dx),
@@ -1542,7 +1609,7 @@ mod tests {
             fluid
                 .vel
                 .iter_mut()
-                .for_each(|v| *v = Vec3::new(u0, 0.0, 0.0));
+                .for_each(|v| *v = store_velocity(&Vec3::new(u0, 0.0, 0.0)));
             let mut boundary = BoundaryParticles::default();
             boundary.push_lattice(&setup::tank_walls(lo, hi, dx, 3), dx, 1000.0);
             let domain = Domain {
@@ -1573,7 +1640,7 @@ mod tests {
                 })
                 .collect();
             assert!(middle.len() > 10, "{}", middle.len());
-            let u = middle.iter().map(|&i| f.vel[i].x).sum::<f64>() / middle.len() as f64;
+            let u = middle.iter().map(|&i| f.vel_at(i).x).sum::<f64>() / middle.len() as f64;
             (u, start, sim.energy_budget(), sim.mass_initial())
         };
         let (free, ..) = sheet(None);
@@ -1616,7 +1683,7 @@ mod tests {
         let mut tension_inside = 0;
         while sim.time() < 0.2 {
             sim.step(0.2).unwrap();
-            let (rho, sums) = (&sim.fluid.rho, &sim.volume_sums);
+            let (rho, sums) = (&sim.fluid.densities(), &sim.volume_sums);
             assert_eq!(sums.len(), rho.len());
             for (r, s) in rho.iter().zip(sums) {
                 assert!(*s >= beta || *r >= rho0, "sum {s}, rho {r}");
@@ -1644,7 +1711,7 @@ mod tests {
             sim.step(1.0).unwrap();
             again.step(1.0).unwrap();
         }
-        assert_eq!(sim.fluid.rho, again.fluid.rho);
+        assert_eq!(sim.fluid.rho_deviation, again.fluid.rho_deviation);
         assert_eq!(sim.fluid.pos, again.fluid.pos);
     }
 
@@ -1696,7 +1763,7 @@ mod tests {
     fn a_sound_speed_that_follows_the_bulk_flow_leaves_out_its_fastest_drops() {
         let c_after = |rule: crate::SoundSpeedRule| {
             let dx = 0.05;
-            let mut fluid = FluidParticles::default();
+            let mut fluid = FluidParticles::new(1000.0);
             let layer = setup::lattice_box(Vec3::zeros(), Vec3::new(0.5, 0.5, 0.2), dx);
             fluid.push_lattice(&layer, dx, |_| 1000.0);
             assert_eq!(fluid.len(), 400);
@@ -1713,7 +1780,7 @@ mod tests {
                 Simulation::new(params, fluid, BoundaryParticles::default(), domain, None).unwrap();
             for (i, v) in sim.fluid.vel.iter_mut().enumerate() {
                 let speed = if [7, 150, 333].contains(&i) { 5.0 } else { 1.0 };
-                *v = Vec3::new(speed, 0.0, 0.0);
+                *v = Vec3f::new(speed, 0.0, 0.0);
             }
             sim.step(1.0).unwrap();
             sim.params().eos.sound_speed
@@ -1732,7 +1799,7 @@ mod tests {
     fn a_sink_absorbs_and_counts_what_enters_it() {
         let dx = 0.05;
         let params = test_params(dx);
-        let mut fluid = FluidParticles::default();
+        let mut fluid = FluidParticles::new(1000.0);
         let block = setup::lattice_box(Vec3::zeros(), Vec3::new(0.3, 0.3, 0.3), dx);
         fluid.push_lattice(&block, dx, |_| 1000.0);
         let n = fluid.len() as u64;

@@ -61,7 +61,7 @@ fn fingerprint(sim: &Simulation) -> u64 {
     };
     for (p, m) in b.pos.iter().zip(&b.mass) {
         p.iter().for_each(|&x| eat(x));
-        eat(*m);
+        eat(*m as f64);
     }
     h
 }
@@ -117,7 +117,7 @@ impl Simulation {
             return refuse("the boundary particles are not where they were".into());
         }
         let f = &state.fluid;
-        let lengths = [f.id.len(), f.vel.len(), f.rho.len(), f.mass.len()];
+        let lengths = [f.id.len(), f.vel.len(), f.rho_deviation.len(), f.mass.len()];
         let volumes = state.volume_sums.len();
         if lengths.iter().any(|&l| l != n)
             || state.acc.len() != n
@@ -131,6 +131,12 @@ impl Simulation {
             || state.rated_boundary.iter().any(|&i| i as usize >= b)
         {
             return refuse("the rated boundary is out of range".into());
+        }
+        if f.rho0 != self.params.eos.rho0 {
+            return refuse(format!(
+                "its densities are kept from rho0 = {} kg/m^3, the case's rho0 is {} kg/m^3",
+                f.rho0, self.params.eos.rho0
+            ));
         }
         let case_c = self.params.eos.sound_speed;
         if let Some(c) = state
