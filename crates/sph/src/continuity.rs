@@ -40,7 +40,7 @@ pub fn boundary_density_rate<K: SmoothingKernel>(sets: &PairSets<'_, K>) -> Vec<
                 let u = grid.active_boundary_cells[cell] as usize;
                 bounding_box(&w.pos[grid.boundary_cells.particles(u)])
             };
-            scratch.enter(cell, own, [(&grid.boundary_fluid[cell], f.pos)], s2);
+            scratch.enter(cell, own, [(grid.boundary_fluid[cell].list(), f.pos)], s2);
             let Scratch {
                 batch,
                 candidates: [fluid],

@@ -372,8 +372,8 @@ fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
         cell,
         || bounding_box(&f.pos[own.clone()]),
         [
-            (&grid.fluid_forward[cell], f.pos),
-            (&grid.fluid_boundary[cell], b.pos),
+            (grid.fluid_forward[cell].list(), f.pos),
+            (grid.fluid_boundary[cell].list(), b.pos),
         ],
         s2,
     );

@@ -33,7 +33,7 @@
 //! numbers, bit for bit; README, Performance.)
 
 use crate::interaction::SetView;
-use crate::neighbour_grid::CellRanges;
+use crate::neighbour_grid::RangeList;
 use crate::particles::Vec3;
 use crate::predicted_state::{Densities, Vec3f};
 use crate::simd::{F64x4, LANES, Real};
@@ -283,7 +283,7 @@ impl Candidates {
     /// is never larger than that computed |r_ab|^2.
     pub fn collect(
         &mut self,
-        ranges: &CellRanges,
+        ranges: RangeList<'_>,
         pos_b: &[Vec3],
         (lo, hi): (Vec3, Vec3),
         support2: f64,
@@ -357,7 +357,7 @@ impl<const N: usize> Scratch<N> {
         &mut self,
         cell: usize,
         own: impl FnOnce() -> (Vec3, Vec3),
-        blocks: [(&CellRanges, &[Vec3]); N],
+        blocks: [(RangeList<'_>, &[Vec3]); N],
         support2: f64,
     ) {
         if self.cell == cell {
@@ -481,7 +481,7 @@ mod tests {
             let cell = cell_of[a] as usize;
             let ranges = cells.block(&lattice, cells.coords(&lattice, cell));
             let cell_box = bounding_box(&sorted[cells.particles(cell)]);
-            candidates.collect(&ranges, &sorted, cell_box, s2);
+            candidates.collect(ranges.list(), &sorted, cell_box, s2);
             pruned += ranges.iter().map(|r| r.len()).sum::<usize>() - candidates.len();
             let mut expected = Vec::new();
             for_each_neighbour(&ranges, &sorted[a], &sorted, s2, |j, rab, r2| {

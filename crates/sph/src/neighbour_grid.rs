@@ -68,20 +68,55 @@ impl CellLattice {
     }
 }
 
-/// Up to nine contiguous ranges of indices: the particles of one set in the
-/// 3x3x3 block of cells around a cell, or the occupied cells they are in.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct CellRanges {
+/// Up to `N` contiguous ranges of indices: the particles of one set in the
+/// 3x3x3 block of cells around a cell (nine columns), or the occupied cells
+/// they are in, or the forward half of a block ([`ForwardRanges`]).
+#[derive(Clone, Copy, Debug)]
+pub struct CellRanges<const N: usize = 9> {
     len: u8,
-    ranges: [(u32, u32); 9],
+    ranges: [(u32, u32); N],
 }
 
-impl CellRanges {
+/// The forward half of a block ([`OccupiedCells::forward_block`]): five
+/// ranges at most, 44 bytes per fluid cell instead of a whole block's 76.
+pub type ForwardRanges = CellRanges<5>;
+
+impl<const N: usize> Default for CellRanges<N> {
+    fn default() -> Self {
+        Self {
+            len: 0,
+            ranges: [(0, 0); N],
+        }
+    }
+}
+
+impl<const N: usize> CellRanges<N> {
     #[inline]
     pub fn iter(&self) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
-        self.ranges[..self.len as usize]
-            .iter()
-            .map(|&(s, e)| s as usize..e as usize)
+        self.list().iter()
+    }
+
+    /// The ranges, borrowed, whatever the capacity.
+    #[inline]
+    pub fn list(&self) -> RangeList<'_> {
+        RangeList(&self.ranges[..self.len as usize])
+    }
+
+    #[inline]
+    fn push(&mut self, start: u32, end: u32) {
+        self.ranges[self.len as usize] = (start, end);
+        self.len += 1;
+    }
+}
+
+/// Contiguous ranges of indices, borrowed from a [`CellRanges`] of any capacity.
+#[derive(Clone, Copy, Debug)]
+pub struct RangeList<'a>(&'a [(u32, u32)]);
+
+impl<'a> RangeList<'a> {
+    #[inline]
+    pub fn iter(self) -> impl Iterator<Item = std::ops::Range<usize>> + 'a {
+        self.0.iter().map(|&(s, e)| s as usize..e as usize)
     }
 }
 
@@ -133,10 +168,8 @@ impl OccupiedCells {
     pub fn block_with_cells(&self, lattice: &CellLattice, c: [u64; 3]) -> (CellRanges, CellRanges) {
         let (mut particles, mut cells) = (CellRanges::default(), CellRanges::default());
         self.block_columns(lattice, c, |u0, u1| {
-            particles.ranges[particles.len as usize] = (self.starts[u0], self.starts[u1]);
-            particles.len += 1;
-            cells.ranges[cells.len as usize] = (u0 as u32, u1 as u32);
-            cells.len += 1;
+            particles.push(self.starts[u0], self.starts[u1]);
+            cells.push(u0 as u32, u1 as u32);
         });
         (particles, cells)
     }
@@ -149,13 +182,12 @@ impl OccupiedCells {
     /// the forward halves meets every pair of particles once: in the cell
     /// of the one that comes first in key order. At most five ranges: the
     /// cell and the one above it are consecutive keys, so one range.
-    pub fn forward_block(&self, lattice: &CellLattice, u: usize) -> CellRanges {
+    pub fn forward_block(&self, lattice: &CellLattice, u: usize) -> ForwardRanges {
         let (d, c) = (lattice.dims, self.coords(lattice, u));
-        let mut out = CellRanges::default();
+        let mut out = ForwardRanges::default();
         let mut push = |u0: usize, u1: usize| {
             if u1 > u0 {
-                out.ranges[out.len as usize] = (self.starts[u0], self.starts[u1]);
-                out.len += 1;
+                out.push(self.starts[u0], self.starts[u1]);
             }
         };
         let above = c[2] + 1 < d[2] && self.keys.get(u + 1) == Some(&(self.keys[u] + 1));
@@ -327,8 +359,8 @@ pub fn cell_of_particle(cells: &OccupiedCells) -> Vec<u32> {
 /// Calls `f(b, r_ab, r2)` for every particle b of `pos_b` in `ranges` closer to
 /// `pos_a` than the support (r2 < support^2). The kernel is zero beyond.
 #[inline(always)]
-pub fn for_each_neighbour(
-    ranges: &CellRanges,
+pub fn for_each_neighbour<const N: usize>(
+    ranges: &CellRanges<N>,
     pos_a: &Vec3,
     pos_b: &[Vec3],
     support2: f64,
@@ -373,7 +405,7 @@ pub struct NeighbourGrid {
     /// Per fluid cell: fluid ranges of the forward half of its block
     /// ([`OccupiedCells::forward_block`]; the fluid's pairs are each
     /// evaluated once).
-    pub fluid_forward: Vec<CellRanges>,
+    pub fluid_forward: Vec<ForwardRanges>,
     /// Per fluid cell: boundary ranges of its block.
     pub fluid_boundary: Vec<CellRanges>,
     /// The active boundary particles, ascending.
@@ -439,7 +471,7 @@ impl NeighbourGrid {
         let lattice = &self.lattice;
         let (fc, bc) = (&self.fluid_cells, &self.boundary_cells);
         let n = fc.cell_count();
-        self.fluid_forward.resize(n, CellRanges::default());
+        self.fluid_forward.resize(n, ForwardRanges::default());
         self.fluid_boundary.resize(n, CellRanges::default());
         // Boundary cells seen by some fluid cell (each seen up to 27 times):
         // marked as the blocks are built (the same marks in any order),

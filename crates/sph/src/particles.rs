@@ -222,6 +222,10 @@ fn permute_pairs_in_place<A: Copy, B: Copy>(
     buffer: &mut [u64],
 ) {
     let n = a.len();
+    debug_assert!(
+        b.len() == n && order.len() == n,
+        "one order for both arrays"
+    );
     let done = &mut buffer[..n.div_ceil(64)];
     done.fill(0);
     for start in 0..n {
