@@ -144,7 +144,7 @@ pub fn modified_dynamic_boundary_density<K: SmoothingKernel>(
             // and with V_j grad_g W_gj.
             let mut a = Matrix4::<f64>::zeros();
             let mut rhs = Vector4::<f64>::zeros();
-            for_each_neighbour(&ranges, &g, f.pos, s2, |j, r_gj, r2| {
+            for_each_neighbour(ranges.list(), &g, f.pos, s2, |j, r_gj, r2| {
                 let r = r2.sqrt();
                 let (w, rho) = (k.w(r), f.rho(j));
                 let volume = f.mass(j) / rho;

@@ -373,7 +373,7 @@ fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
         || bounding_box(&f.pos[own.clone()]),
         [
             (grid.fluid_forward[cell].list(), f.pos),
-            (grid.fluid_boundary[cell].list(), b.pos),
+            (grid.fluid_boundary(cell), b.pos),
         ],
         s2,
     );
@@ -749,7 +749,7 @@ mod tests {
                     for i in grid.fluid_forward[u].iter().flatten() {
                         assert!(band.fluid.iter().any(|w| w.contains(&i)), "{i} from {u}");
                     }
-                    for i in grid.fluid_boundary[u].iter().flatten() {
+                    for i in grid.fluid_boundary(u).iter().flatten() {
                         assert!(
                             band.walls.iter().any(|w| w.contains(&i)),
                             "wall {i} from {u}"
@@ -937,14 +937,14 @@ mod tests {
                     power_scale[k] += term.abs();
                 }
             };
-            for_each_neighbour(&block, pa, f.pos, s2, |j, rab, r2| {
+            for_each_neighbour(block.list(), pa, f.pos, s2, |j, rab, r2| {
                 if j != a {
                     pair(j, f, rab, r2, false);
                     expected_pairs += 1;
                 }
             });
             for_each_neighbour(
-                &sets.grid.fluid_boundary[cell],
+                sets.grid.fluid_boundary(cell),
                 pa,
                 b.pos,
                 s2,

@@ -61,12 +61,12 @@ pub(crate) fn plain_surface_sums<K: SmoothingKernel>(
                 .map(|a| {
                     let pa = &fluid_pos[a];
                     let mut sum = [0.0; 3];
-                    for_each_neighbour(&block, pa, fluid_pos, s2, |b, _, r2| {
+                    for_each_neighbour(block.list(), pa, fluid_pos, s2, |b, _, r2| {
                         sum[0] += fluid_volume[b] * kernel.w(r2.sqrt());
                         let across = (pa - fluid_pos[b]).cross(down).norm();
                         sum[1] += fluid_volume[b] * plane * kernel.w(across);
                     });
-                    for_each_neighbour(&grid.fluid_boundary[u], pa, wall_pos, s2, |w, _, r2| {
+                    for_each_neighbour(grid.fluid_boundary(u), pa, wall_pos, s2, |w, _, r2| {
                         let share = wall_volume(w) * kernel.w(r2.sqrt());
                         sum[0] += share;
                         sum[2] += share;

@@ -79,7 +79,7 @@ impl<K: SmoothingKernel> PairSets<'_, K> {
                 let (i, cell) = (active.0[n] as usize, active.1[n] as usize);
                 let mut acc = init;
                 for_each_neighbour(
-                    &grid.boundary_fluid[cell],
+                    grid.boundary_fluid[cell].list(),
                     &self.boundary.pos[i],
                     self.fluid.pos,
                     s2,

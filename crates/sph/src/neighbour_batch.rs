@@ -484,7 +484,7 @@ mod tests {
             candidates.collect(ranges.list(), &sorted, cell_box, s2);
             pruned += ranges.iter().map(|r| r.len()).sum::<usize>() - candidates.len();
             let mut expected = Vec::new();
-            for_each_neighbour(&ranges, &sorted[a], &sorted, s2, |j, rab, r2| {
+            for_each_neighbour(ranges.list(), &sorted[a], &sorted, s2, |j, rab, r2| {
                 expected.push((j as u32, rab, r2));
             });
             let mut got = Vec::new();

@@ -359,8 +359,8 @@ pub fn cell_of_particle(cells: &OccupiedCells) -> Vec<u32> {
 /// Calls `f(b, r_ab, r2)` for every particle b of `pos_b` in `ranges` closer to
 /// `pos_a` than the support (r2 < support^2). The kernel is zero beyond.
 #[inline(always)]
-pub fn for_each_neighbour<const N: usize>(
-    ranges: &CellRanges<N>,
+pub fn for_each_neighbour(
+    ranges: RangeList<'_>,
     pos_a: &Vec3,
     pos_b: &[Vec3],
     support2: f64,
@@ -406,8 +406,13 @@ pub struct NeighbourGrid {
     /// ([`OccupiedCells::forward_block`]; the fluid's pairs are each
     /// evaluated once).
     pub fluid_forward: Vec<ForwardRanges>,
-    /// Per fluid cell: boundary ranges of its block.
-    pub fluid_boundary: Vec<CellRanges>,
+    /// Per fluid cell: its entry in `fluid_boundary_blocks`, or [`NO_WALLS`]
+    /// when no boundary particle is in its block (most cells, the
+    /// interior's: 4 bytes each instead of a block's 76).
+    fluid_boundary_slot: Vec<u32>,
+    /// The boundary ranges of the blocks of the fluid cells that have any,
+    /// in cell order ([`NeighbourGrid::fluid_boundary`]).
+    fluid_boundary_blocks: Vec<CellRanges>,
     /// The active boundary particles, ascending.
     pub active_boundary: Vec<u32>,
     /// For each active boundary particle, its entry in `boundary_fluid`.
@@ -425,7 +430,19 @@ pub struct NeighbourGrid {
     boundary_blocks: bool,
 }
 
+/// A fluid cell with no boundary particle in its block.
+const NO_WALLS: u32 = u32::MAX;
+
 impl NeighbourGrid {
+    /// The boundary ranges of fluid cell `u`'s block (empty for most).
+    #[inline]
+    pub fn fluid_boundary(&self, u: usize) -> RangeList<'_> {
+        match self.fluid_boundary_slot[u] {
+            NO_WALLS => RangeList(&[]),
+            k => self.fluid_boundary_blocks[k as usize].list(),
+        }
+    }
+
     /// Sorts the boundary once; the fluid is sorted by [`NeighbourGrid::update_fluid`].
     pub fn new(lattice: CellLattice, boundary_pos: &[Vec3]) -> (Self, Vec<u32>) {
         let (order, boundary_cells) = sort_by_cell(&lattice, boundary_pos);
@@ -435,7 +452,8 @@ impl NeighbourGrid {
             fluid_layers: Vec::new(),
             boundary_cells,
             fluid_forward: Vec::new(),
-            fluid_boundary: Vec::new(),
+            fluid_boundary_slot: Vec::new(),
+            fluid_boundary_blocks: Vec::new(),
             active_boundary: Vec::new(),
             active_boundary_cell: Vec::new(),
             boundary_fluid: Vec::new(),
@@ -472,7 +490,7 @@ impl NeighbourGrid {
         let (fc, bc) = (&self.fluid_cells, &self.boundary_cells);
         let n = fc.cell_count();
         self.fluid_forward.resize(n, ForwardRanges::default());
-        self.fluid_boundary.resize(n, CellRanges::default());
+        self.fluid_boundary_slot.resize(n, NO_WALLS);
         // Boundary cells seen by some fluid cell (each seen up to 27 times):
         // marked as the blocks are built (the same marks in any order),
         // then listed in order (ascending, each once).
@@ -480,19 +498,36 @@ impl NeighbourGrid {
         seen.clear();
         seen.resize_with(bc.cell_count(), || AtomicBool::new(false));
         let seen = &*seen;
-        (&mut self.fluid_forward, &mut self.fluid_boundary)
+        (&mut self.fluid_forward, &mut self.fluid_boundary_slot)
             .into_par_iter()
             .enumerate()
-            .for_each(|(u, (forward, boundary))| {
+            .for_each(|(u, (forward, slot))| {
                 *forward = fc.forward_block(lattice, u);
-                let cells;
-                (*boundary, cells) = bc.block_with_cells(lattice, fc.coords(lattice, u));
+                let (boundary, cells) = bc.block_with_cells(lattice, fc.coords(lattice, u));
                 for run in cells.iter() {
                     seen[run]
                         .iter()
                         .for_each(|s| s.store(true, Ordering::Relaxed));
                 }
+                *slot = if boundary.len == 0 { NO_WALLS } else { 0 };
             });
+        // The cells with walls numbered in order, and their blocks found
+        // again (a few per cent of the cells: those next to a wall).
+        let with_walls = self
+            .fluid_boundary_slot
+            .iter_mut()
+            .filter(|s| **s != NO_WALLS);
+        for (k, slot) in with_walls.enumerate() {
+            *slot = k as u32;
+        }
+        let slots = &self.fluid_boundary_slot;
+        self.fluid_boundary_blocks.clear();
+        self.fluid_boundary_blocks.par_extend(
+            (0..n)
+                .into_par_iter()
+                .filter(|&u| slots[u] != NO_WALLS)
+                .map(|u| bc.block(lattice, fc.coords(lattice, u))),
+        );
         let active: Vec<u32> = (seen.iter().enumerate())
             .filter_map(|(u, s)| s.load(Ordering::Relaxed).then_some(u as u32))
             .collect();
@@ -586,7 +621,7 @@ pub(crate) mod tests {
             let ranges = cells.block(&lattice, cells.coords(&lattice, cell_of[a] as usize));
             let mut found = Vec::new();
             for_each_neighbour(
-                &ranges,
+                ranges.list(),
                 &sorted[a],
                 &sorted,
                 support * support,
@@ -693,5 +728,43 @@ pub(crate) mod tests {
             let u = grid.active_boundary_cells[k] as usize;
             assert!(grid.boundary_cells.particles(u).contains(&(i as usize)));
         }
+    }
+
+    /// Each fluid cell's wall ranges are the walls in its block, kept only
+    /// for the cells that have some: here a floor under a deep layer, so
+    /// the upper cells have none.
+    #[test]
+    fn each_fluid_cell_lists_the_walls_of_its_block() {
+        let support = 0.1;
+        let lattice = CellLattice::new(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), support);
+        let floor = pseudo_random_points(2000, 5, Vec3::new(1.0, 1.0, 0.1));
+        let fluid: Vec<Vec3> = pseudo_random_points(3000, 6, Vec3::new(0.6, 0.6, 0.6))
+            .into_iter()
+            .map(|p| p + Vec3::new(0.2, 0.2, 0.1))
+            .collect();
+        let (mut grid, order) = NeighbourGrid::new(lattice, &floor);
+        let floor: Vec<Vec3> = order.iter().map(|&i| floor[i as usize]).collect();
+        let fluid_order = grid.update_fluid(&fluid);
+        let fluid: Vec<Vec3> = fluid_order.iter().map(|&i| fluid[i as usize]).collect();
+        let next_to = |a: [u64; 3], b: [u64; 3]| (0..3).all(|k| a[k].abs_diff(b[k]) <= 1);
+        let (mut with, mut without) = (0, 0);
+        for u in 0..grid.fluid_cells.cell_count() {
+            let c = lattice.coords(&fluid[grid.fluid_cells.particles(u).start]);
+            let expected: Vec<usize> = (0..floor.len())
+                .filter(|&i| next_to(lattice.coords(&floor[i]), c))
+                .collect();
+            let listed: Vec<usize> = grid.fluid_boundary(u).iter().flatten().collect();
+            assert_eq!(listed, expected, "cell {u} at {c:?}");
+            if listed.is_empty() {
+                without += 1;
+            } else {
+                with += 1;
+            }
+        }
+        assert!(
+            with > 0 && without > with,
+            "{with} with walls, {without} without"
+        );
+        assert_eq!(grid.fluid_boundary_blocks.len(), with);
     }
 }
