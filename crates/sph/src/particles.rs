@@ -96,10 +96,6 @@ impl FluidParticles {
     pub fn densities(&self) -> Vec<f64> {
         (0..self.len()).map(|i| self.rho_at(i)).collect()
     }
-    /// Every particle's velocity, in order.
-    pub fn velocities(&self) -> Vec<Vec3> {
-        self.vel.iter().map(load_velocity).collect()
-    }
 
     /// Keeps the densities as deviations from `rho0` instead (to f32
     /// rounding of the new deviations).
