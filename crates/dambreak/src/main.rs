@@ -181,6 +181,7 @@ fn run_exit(result: Result<(), run::RunError>, what: &std::path::Path) -> ExitCo
 }
 
 fn main() -> ExitCode {
+    memory::return_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),

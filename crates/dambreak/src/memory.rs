@@ -24,6 +24,26 @@ pub fn estimate_bytes(fluid: usize, boundary: usize, in_use: u64) -> f64 {
         + boundary as f64 * BYTES_PER_BOUNDARY_PARTICLE
 }
 
+/// Has the C allocator give large freed blocks back to the system at once
+/// (glibc; other allocators need nothing).
+///
+/// glibc maps blocks of 128 KiB and more on their own and unmaps them when
+/// freed, but raises that threshold to the size of each such block freed,
+/// up to 32 MiB. After the first step the solver's per-step temporaries
+/// (the walls' undo list, the rate pass's band buffers, the grid's new cell
+/// lists: a few MB each at 1M particles) then come from the heap, and the
+/// heap keeps what they leave resident. A fixed threshold keeps the
+/// resident set at what is live: `bench --particles 1000000` 140 -> 124
+/// bytes per particle (README, Performance).
+pub fn return_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: called first thing in `main`, before any other thread
+    // allocates; mallopt only changes the allocator's policy.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+}
+
 /// `key:  <n> kB` from a /proc-style file.
 fn kb_field(text: &str, key: &str) -> Option<u64> {
     let line = text.lines().find(|l| l.starts_with(key))?;

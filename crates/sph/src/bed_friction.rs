@@ -47,7 +47,7 @@
 //! raised well above its default could let a very rough bed at laboratory
 //! scale outrun it.
 
-use crate::fluid_rates::SurfaceSums;
+use crate::fluid_rates::{FluidRate, SurfaceSums};
 use crate::particles::Vec3;
 use crate::predicted_state::{Vec3f, load_velocity};
 use crate::simd::F64x4;
@@ -79,7 +79,7 @@ impl BedFriction {
 /// friction's power, sum m v . a \[W\].
 pub fn add_bed_friction(
     friction: &BedFriction,
-    rates: &mut [F64x4],
+    rates: &mut [FluidRate],
     vel: &[Vec3f],
     mass: &[f32],
     sums: &[F64x4],
@@ -91,8 +91,7 @@ pub fn add_bed_friction(
         .map(|(rate, ((v, &m), s))| {
             let v = load_velocity(v);
             let a = friction.acceleration(&v, s);
-            let r = &mut rate.0;
-            (r[1], r[2], r[3]) = (r[1] + a.x, r[2] + a.y, r[3] + a.z);
+            rate.add(&F64x4([0.0, a.x, a.y, a.z]));
             m as f64 * a.dot(&v)
         })
         .sum()
@@ -173,10 +172,13 @@ mod tests {
         let aloft = F64x4([0.3, 0.3, 0.0, 0.0]);
         assert_eq!(friction.acceleration(&v, &aloft), Vec3::zeros());
         // Its power is m v . a, and it is added to the rates.
-        let mut rates = vec![F64x4([1.0, 0.0, 0.0, -9.81])];
+        let mut rates = vec![FluidRate::new(1.0, &Vec3::new(0.0, 0.0, -9.81))];
         let stored = [crate::predicted_state::store_velocity(&v)];
         let power = add_bed_friction(&friction, &mut rates, &stored, &[2.0], &[record]);
         assert!((power - 2.0 * a.dot(&v)).abs() < 1e-12 && power < 0.0);
-        assert_eq!(rates[0].0, [1.0, a.x, a.y, -9.81 + a.z]);
+        // Added in f64 to the stored f32 rates, and rounded once.
+        let z = (-9.81f32 as f64 + a.z) as f32;
+        assert_eq!(rates[0].drho, 1.0);
+        assert_eq!(rates[0].acc, [a.x as f32, a.y as f32, z]);
     }
 }

@@ -34,9 +34,14 @@
 //! terms in an order fixed by the cells alone, whatever the threads do: the
 //! results do not depend on the thread count.
 //!
+//! The fluid's rates are stored in f32 ([`FluidRate`]), but summed in f64:
+//! each band sums its shares into an f64 buffer of its own and adds it into
+//! the records when it is done (`Staged`), so that a record is rounded at
+//! most four times per evaluation, not once per pair.
+//!
 //! Every pair's terms are bit for bit what one pair at a time computes;
-//! only the order of the sums differs from a pair-by-pair loop (rounding,
-//! which the flow then amplifies; README, Performance).
+//! only the order of the sums and those roundings differ from a
+//! pair-by-pair loop (which the flow then amplifies; README, Performance).
 
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
@@ -55,14 +60,72 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::ops::Range;
 
+/// One fluid particle's rates, d rho / dt (eq. 3, with diffusion) and
+/// d v / dt (eq. 4, with gravity), stored in f32: 16 bytes instead of 32.
+///
+/// The pass sums every share in f64 and rounds only where it adds a band's
+/// sums into the record ([`FluidRate::add`]): at most four times per
+/// particle and evaluation (`Staged`). The rates are read back as f64.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(16))]
+pub struct FluidRate {
+    /// d rho / dt [kg/(m^3 s)].
+    pub drho: f32,
+    /// d v / dt [m/s^2].
+    pub acc: [f32; 3],
+}
+
+// SAFETY: four f32 in a `repr(C)` struct of 16 bytes, aligned to 16: no
+// padding, and every bit pattern (all zeros included) is a valid value.
+unsafe impl bytemuck::Zeroable for FluidRate {}
+unsafe impl bytemuck::Pod for FluidRate {}
+const _: () = assert!(std::mem::size_of::<FluidRate>() == 16);
+
+impl FluidRate {
+    /// The stored form of d rho / dt `drho` and d v / dt `acc`.
+    pub fn new(drho: f64, acc: &Vec3) -> Self {
+        Self {
+            drho: drho as f32,
+            acc: [acc.x as f32, acc.y as f32, acc.z as f32],
+        }
+    }
+
+    /// d rho / dt.
+    #[inline(always)]
+    pub fn drho(&self) -> f64 {
+        self.drho as f64
+    }
+
+    /// d v / dt.
+    #[inline(always)]
+    pub fn acc(&self) -> Vec3 {
+        let [x, y, z] = self.acc;
+        Vec3::new(x as f64, y as f64, z as f64)
+    }
+
+    /// Adds `share`, (d rho / dt, d v / dt) in f64, rounding each lane once.
+    #[inline(always)]
+    pub fn add(&mut self, share: &F64x4) {
+        let [d, x, y, z] = share.0;
+        self.drho = (self.drho as f64 + d) as f32;
+        for (a, s) in self.acc.iter_mut().zip([x, y, z]) {
+            *a = (*a as f64 + s) as f32;
+        }
+    }
+
+    /// Every lane is finite.
+    pub fn is_finite(&self) -> bool {
+        self.drho.is_finite() && self.acc.iter().all(|a| a.is_finite())
+    }
+}
+
 /// Where the pass writes: one entry per fluid particle, and the walls'
 /// density rates.
 pub struct FluidRatesOut<'a> {
-    /// Per fluid particle, (d rho / dt (eq. 3, with diffusion), d v / dt
-    /// (eq. 4, with gravity)) in one record: the pass adds its pairs'
-    /// shares into the records, then gravity (resized to the fluid, so
-    /// that the caller's array is reused from call to call).
-    pub rates: &'a mut Vec<F64x4>,
+    /// Per fluid particle, its rates with gravity ([`FluidRate`]; resized
+    /// to the fluid, so that the caller's array is reused from call to
+    /// call).
+    pub rates: &'a mut Vec<FluidRate>,
     /// d rho / dt of every boundary particle (eq. 3 over its fluid
     /// neighbours): those of the active boundary must be zero on entry and
     /// are summed here; the others have no fluid neighbour and stay zero.
@@ -132,8 +195,9 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
         surface_sums,
     } = out;
     let n = sets.fluid.pos.len();
+    // Zero: the bands add into the records.
     sums.clear();
-    sums.resize(n, F64x4::default());
+    sums.resize(n, FluidRate::default());
     let mut no_sums: Vec<F64x4> = Vec::new();
     let surface_sums = match surface_sums {
         Some(v) => {
@@ -169,11 +233,11 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
             .collect::<Vec<_>>()
             .into_par_iter()
             .map_init(
-                Scratch::<2>::new,
-                |scratch, (((band, fluid), walls), volume)| {
+                || (Scratch::<2>::new(), Vec::new()),
+                |(scratch, staging), (((band, mut stored), walls), volume)| {
                     let mut found = FluidRatesReport::default();
                     let mut sums = BandSums {
-                        fluid,
+                        fluid: Staged::zeroed_like(&stored, staging),
                         walls,
                         volume,
                     };
@@ -182,17 +246,13 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
                             sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
                         );
                     }
+                    sums.fluid.add_into(&mut stored);
                     found
                 },
             )
             .collect();
         found.extend(of_phase);
     }
-    let g = terms.gravity;
-    sums.par_iter_mut().for_each(|sum| {
-        let r = &mut sum.0;
-        (r[1], r[2], r[3]) = (g.x + r[1], g.y + r[2], g.z + r[3]);
-    });
     found
         .iter()
         .fold(FluidRatesReport::default(), |total, job| FluidRatesReport {
@@ -348,6 +408,52 @@ impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
     }
 }
 
+/// A band's fluid sums in f64, the shape of its window into the stored
+/// records: its pairs' shares are summed here and added into the records
+/// ([`FluidRate`], f32) once, when the band is done.
+///
+/// A fluid particle is written by at most four bands (two in its own layer,
+/// its band and the one before, whose next row it is; two in the layer
+/// before, whose rows from one before to one after it covers; `plan_bands`,
+/// at least two rows a band), so its record is rounded at most four times
+/// per evaluation, each time to 2^-24 of a partial sum. The buffer is one
+/// band's (about 1/64 of the fluid), kept by each worker.
+struct Staged;
+
+impl Staged {
+    /// A zeroed f64 window over `buffer` with `stored`'s parts.
+    fn zeroed_like<'s>(
+        stored: &Window<'_, FluidRate, 2>,
+        buffer: &'s mut Vec<F64x4>,
+    ) -> Window<'s, F64x4, 2> {
+        let len = stored.parts.iter().map(|p| p.sums.len()).sum();
+        buffer.clear();
+        buffer.resize(len, F64x4::default());
+        let mut rest = &mut buffer[..];
+        let parts = stored.parts.each_ref().map(|p| {
+            let (sums, tail) = std::mem::take(&mut rest).split_at_mut(p.sums.len());
+            rest = tail;
+            Part {
+                offset: p.offset,
+                sums,
+            }
+        });
+        Window { parts }
+    }
+}
+
+impl Window<'_, F64x4, 2> {
+    /// Adds these sums into `stored`, the window they were staged for.
+    fn add_into(&self, stored: &mut Window<'_, FluidRate, 2>) {
+        for (from, to) in self.parts.iter().zip(&mut stored.parts) {
+            debug_assert_eq!((from.offset, from.sums.len()), (to.offset, to.sums.len()));
+            for (share, record) in from.sums.iter().zip(to.sums.iter_mut()) {
+                record.add(share);
+            }
+        }
+    }
+}
+
 /// The pairs of the fluid particles of occupied cell `cell`: with the
 /// fluid after each in the forward half of the cell's block (both sides'
 /// shares), and with the walls of the whole block (the fluid's share),
@@ -419,11 +525,15 @@ fn cell_pairs<K: SmoothingKernel, const VOLUME: bool>(
         found.interactions += for_each_batch(me.pos, walls, 0, s2, batch, |batch, len| {
             me.wall_pairs::<VOLUME>(batch, len, walls, b, &mut lanes, &mut sums.walls)
         });
-        let acc = &lanes.acc;
-        sums.fluid.add(
-            a,
-            F64x4([lanes.drho.sum(), acc.x.sum(), acc.y.sum(), acc.z.sum()]),
-        );
+        // a's own sums, and gravity with them (once per particle).
+        let (acc, g) = (&lanes.acc, &terms.gravity);
+        let record = [
+            lanes.drho.sum(),
+            acc.x.sum() + g.x,
+            acc.y.sum() + g.y,
+            acc.z.sum() + g.z,
+        ];
+        sums.fluid.add(a, F64x4(record));
         if let (true, Some(volume)) = (VOLUME, &mut sums.volume) {
             // The particle's own W(0), in space and in the plane.
             let own = me.mass / me.state.rho * k.w(0.0);
@@ -758,6 +868,16 @@ mod tests {
                 }
             }
             assert!(seen.iter().all(|&n| n == 1));
+            // At most four bands write into each fluid particle: its record
+            // is rounded at most four times per evaluation (`Staged`).
+            let mut writers = vec![0; pos.len()];
+            for band in &bands {
+                for i in band.fluid.iter().flat_map(|w| w.clone()) {
+                    writers[i] += 1;
+                }
+            }
+            let most = writers.iter().max().copied();
+            assert!(most <= Some(4), "{most:?} bands write into one particle");
             for phase in 0..PHASES {
                 let (mut fluid, mut wall) =
                     (vec![usize::MAX; pos.len()], vec![usize::MAX; walls.len()]);
@@ -862,12 +982,9 @@ mod tests {
     }
 
     /// The records' d rho / dt and d v / dt as two arrays.
-    fn split_rates(rates: &[F64x4]) -> (Vec<f64>, Vec<Vec3>) {
-        let drho = rates.iter().map(|r| r.0[0]).collect();
-        let acc = rates
-            .iter()
-            .map(|r| Vec3::new(r.0[1], r.0[2], r.0[3]))
-            .collect();
+    fn split_rates(rates: &[FluidRate]) -> (Vec<f64>, Vec<Vec3>) {
+        let drho = rates.iter().map(FluidRate::drho).collect();
+        let acc = rates.iter().map(FluidRate::acc).collect();
         (drho, acc)
     }
 
@@ -954,13 +1071,23 @@ mod tests {
                 },
             );
             let force = force + terms.gravity;
+            // Gravity is summed with a's own shares, in the record.
+            let force_scale = force_scale + terms.gravity.norm();
             worst[0] = worst[0].max((drho[a] - rate).abs() / rate_scale);
             worst[1] = worst[1].max((acc[a] - force).norm() / force_scale);
         }
         assert_eq!(found.interactions, expected_pairs);
         assert!(expected_pairs > 100 * n as u64, "{expected_pairs} pairs");
-        // Measured 1.7e-15 and 1.2e-15: rounding of a hundred-odd terms.
-        assert!(worst[0] < 1e-14 && worst[1] < 1e-14, "{worst:?}");
+        // The f64 sums differ by the rounding of a hundred-odd terms in
+        // another order (1.7e-15 and 1.2e-15 measured when the records were
+        // f64); each record is then rounded to f32 at most four times
+        // (`Staged`), each time by at most 2^-24 of a partial sum, which the
+        // sum of the terms' magnitudes bounds: lane by lane for d v / dt, so
+        // sqrt(3) times that for its norm. Measured 1.0-1.5e-7 and
+        // 4.8-6.4e-8, against bounds of 2.4e-7 and 4.1e-7.
+        let f32_rounding = 4.0 * f32::EPSILON as f64 / 2.0;
+        let bound = [f32_rounding + 1e-14, 3f64.sqrt() * f32_rounding + 1e-14];
+        assert!(worst[0] < bound[0] && worst[1] < bound[1], "{worst:?}");
         // The total power: rounding of some million terms.
         let got = [found.power.pressure, found.power.viscous];
         for k in 0..2 {

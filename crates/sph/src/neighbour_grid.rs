@@ -277,25 +277,30 @@ fn gallop(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
 /// old index `order[i]`) and the occupied cells of the sorted set.
 pub fn sort_by_cell(lattice: &CellLattice, pos: &[Vec3]) -> (Vec<u32>, OccupiedCells) {
-    sort_by_cell_in(lattice, pos, &mut vec![0; pos.len()])
+    let mut order = vec![0; pos.len()];
+    let cells = sort_by_cell_in(lattice, pos, &mut vec![0; pos.len()], &mut order);
+    (order, cells)
 }
 
-/// [`sort_by_cell`] with the sort's keys in `scratch` (at least `pos.len()`
-/// long, its contents overwritten) where the lattice's keys fit in 32 bits
-/// (any domain of fewer than 4e9 cells): each (key, index) packed in one
-/// u64, key high, so that the numbers sort as the pairs do. A caller with a
-/// buffer free at this point allocates nothing but the permutation; the
-/// order is the same either way.
+/// [`sort_by_cell`] into buffers the caller has free at this point, so that
+/// it allocates nothing but the cells: the permutation into `order`, and
+/// the sort's keys into `scratch` (both at least `pos.len()` long, their
+/// contents overwritten) where the lattice's keys fit in 32 bits (any
+/// domain of fewer than 4e9 cells): each (key, index) packed in one u64,
+/// key high, so that the numbers sort as the pairs do. The order is the
+/// same either way.
 pub fn sort_by_cell_in(
     lattice: &CellLattice,
     pos: &[Vec3],
     scratch: &mut [u64],
-) -> (Vec<u32>, OccupiedCells) {
+    order: &mut [u32],
+) -> OccupiedCells {
     let cells = lattice.dims.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+    let order = &mut order[..pos.len()];
     if cells.is_some_and(|n| n <= u64::from(u32::MAX)) {
-        sort_packed(pos, |p| lattice.key(lattice.coords(p)), scratch)
+        sort_packed(pos, |p| lattice.key(lattice.coords(p)), scratch, order)
     } else {
-        sort_keyed(pos, |p| lattice.key(lattice.coords(p)))
+        sort_keyed(pos, |p| lattice.key(lattice.coords(p)), order)
     }
 }
 
@@ -303,7 +308,8 @@ fn sort_packed(
     pos: &[Vec3],
     key: impl Fn(&Vec3) -> u64 + Sync,
     scratch: &mut [u64],
-) -> (Vec<u32>, OccupiedCells) {
+    order: &mut [u32],
+) -> OccupiedCells {
     let packed = &mut scratch[..pos.len()];
     packed
         .par_iter_mut()
@@ -312,21 +318,25 @@ fn sort_packed(
         .for_each(|(i, (k, p))| *k = key(p) << 32 | i as u64);
     packed.par_sort_unstable();
     // The low half is the index.
-    let order = packed.par_iter().map(|&k| k as u32).collect();
-    (order, occupied_cells(packed.iter().map(|&k| k >> 32)))
+    (order.par_iter_mut())
+        .zip(packed.par_iter())
+        .for_each(|(o, &k)| *o = k as u32);
+    occupied_cells(packed.iter().map(|&k| k >> 32))
 }
 
 /// The sort of a lattice whose keys need 64 bits: (key, index) pairs of 16
 /// bytes, allocated.
-fn sort_keyed(pos: &[Vec3], key: impl Fn(&Vec3) -> u64 + Sync) -> (Vec<u32>, OccupiedCells) {
+fn sort_keyed(pos: &[Vec3], key: impl Fn(&Vec3) -> u64 + Sync, order: &mut [u32]) -> OccupiedCells {
     let mut keyed: Vec<(u64, u32)> = pos
         .par_iter()
         .enumerate()
         .map(|(i, p)| (key(p), i as u32))
         .collect();
     keyed.par_sort_unstable();
-    let order = keyed.iter().map(|&(_, i)| i).collect();
-    (order, occupied_cells(keyed.iter().map(|&(k, _)| k)))
+    for (o, &(_, i)) in order.iter_mut().zip(&keyed) {
+        *o = i;
+    }
+    occupied_cells(keyed.iter().map(|&(k, _)| k))
 }
 
 /// The occupied cells of a sorted set from its particles' keys, in order.
@@ -476,14 +486,17 @@ impl NeighbourGrid {
     /// Rebuilds the fluid side of the grid; returns the permutation the caller
     /// must apply to every fluid array (positions must be sorted to match).
     pub fn update_fluid(&mut self, fluid_pos: &[Vec3]) -> Vec<u32> {
-        self.update_fluid_in(fluid_pos, &mut vec![0; fluid_pos.len()])
+        let mut order = vec![0; fluid_pos.len()];
+        self.update_fluid_in(fluid_pos, &mut vec![0; fluid_pos.len()], &mut order);
+        order
     }
 
-    /// [`NeighbourGrid::update_fluid`] with the sort's keys in `scratch`
+    /// [`NeighbourGrid::update_fluid`] into buffers the caller has free:
+    /// the permutation into `order`, the sort's keys into `scratch`
     /// ([`sort_by_cell_in`]). The blocks are built into last step's lists, so
     /// that the two are not held at once (at 1M fluid particles 13 MB).
-    pub fn update_fluid_in(&mut self, fluid_pos: &[Vec3], scratch: &mut [u64]) -> Vec<u32> {
-        let (order, cells) = sort_by_cell_in(&self.lattice, fluid_pos, scratch);
+    pub fn update_fluid_in(&mut self, fluid_pos: &[Vec3], scratch: &mut [u64], order: &mut [u32]) {
+        let cells = sort_by_cell_in(&self.lattice, fluid_pos, scratch, order);
         self.fluid_layers = cells.layers(&self.lattice);
         self.fluid_cells = cells;
         let lattice = &self.lattice;
@@ -547,7 +560,6 @@ impl NeighbourGrid {
             }
         }
         self.active_boundary_cells = active;
-        order
     }
 }
 
@@ -596,16 +608,19 @@ pub(crate) mod tests {
         let pts = pseudo_random_points(5000, 99, Vec3::new(2.0, 1.0, 0.5));
         let lattice = CellLattice::new(Vec3::zeros(), Vec3::new(2.0, 1.0, 0.5), 0.1);
         let key = |p: &Vec3| lattice.key(lattice.coords(p));
-        let (order, cells) = sort_keyed(&pts, key);
+        let mut order = vec![0; pts.len()];
+        let cells = sort_keyed(&pts, key, &mut order);
         let mut scratch = vec![u64::MAX; pts.len() + 7];
-        let (packed_order, packed_cells) = sort_by_cell_in(&lattice, &pts, &mut scratch);
-        assert_eq!(packed_order, order);
+        let mut packed_order = vec![u32::MAX; pts.len() + 3];
+        let packed_cells = sort_by_cell_in(&lattice, &pts, &mut scratch, &mut packed_order);
+        assert_eq!(packed_order[..pts.len()], order);
+        assert!(packed_order[pts.len()..].iter().all(|&i| i == u32::MAX));
         assert_eq!(
             (packed_cells.keys, packed_cells.starts),
             (cells.keys, cells.starts)
         );
-        let (none, empty) = sort_by_cell_in(&lattice, &[], &mut []);
-        assert!(none.is_empty() && empty.keys.is_empty() && empty.starts == [0]);
+        let empty = sort_by_cell_in(&lattice, &[], &mut [], &mut []);
+        assert!(empty.keys.is_empty() && empty.starts == [0]);
     }
 
     #[test]

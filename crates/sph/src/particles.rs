@@ -8,7 +8,6 @@
 //! [`crate::predicted_state`] and the README (Performance).
 
 use crate::predicted_state::{Vec3f, load_velocity, store_velocity};
-use crate::simd::F64x4;
 use nalgebra::Vector3;
 
 pub type Vec3 = Vector3<f64>;
@@ -108,6 +107,17 @@ impl FluidParticles {
             *d = (old + *d as f64 - rho0) as f32;
         }
         self.rho0 = rho0;
+    }
+
+    /// Gives back the room its arrays were grown with (up to twice the
+    /// particles, built by [`FluidParticles::push`]): the simulation holds
+    /// its particles for the whole run.
+    pub fn shrink_to_fit(&mut self) {
+        self.id.shrink_to_fit();
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.rho_deviation.shrink_to_fit();
+        self.mass.shrink_to_fit();
     }
 
     /// Adds one particle.
@@ -243,21 +253,29 @@ fn permute_pairs_in_place<A: Copy, B: Copy>(
     }
 }
 
-/// Reorders records of four lanes by `order` (as [`gather_through`]) one
-/// lane at a time through `buffer` (8 bytes per record).
-pub(crate) fn gather_records_through(v: &mut [F64x4], order: &[u32], buffer: &mut [u64]) {
+/// Reorders records of whole 8-byte words by `order` (as
+/// [`gather_through`]) one word at a time through `buffer` (8 bytes per
+/// record).
+pub(crate) fn gather_records_through<R: bytemuck::Pod>(
+    v: &mut [R],
+    order: &[u32],
+    buffer: &mut [u64],
+) {
     use rayon::prelude::*;
-    let out: &mut [f64] = bytemuck::cast_slice_mut(&mut buffer[..v.len()]);
-    for lane in 0..4 {
-        gather_into(out, order, |i| v[i].0[lane]);
+    const { assert!(std::mem::size_of::<R>() % 8 == 0) };
+    let words = std::mem::size_of::<R>() / 8;
+    let out = &mut buffer[..v.len()];
+    let v: &mut [u64] = bytemuck::cast_slice_mut(v);
+    for word in 0..words {
+        gather_into(out, order, |i| v[i * words + word]);
         if order.len() < PARALLEL_GATHER_MIN {
-            for (r, &x) in v.iter_mut().zip(out.iter()) {
-                r.0[lane] = x;
+            for (r, &x) in v.chunks_exact_mut(words).zip(out.iter()) {
+                r[word] = x;
             }
         } else {
-            v.par_iter_mut()
+            v.par_chunks_exact_mut(words)
                 .zip(out.par_iter())
-                .for_each(|(r, &x)| r.0[lane] = x);
+                .for_each(|(r, &x)| r[word] = x);
         }
     }
 }
@@ -325,6 +343,7 @@ impl BoundaryParticles {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fluid_rates::FluidRate;
 
     /// Either side of [`PARALLEL_GATHER_MIN`], one thread or several, a
     /// gather through a buffer (of values, of records, of ids) and the
@@ -352,8 +371,8 @@ mod tests {
                 v.iter().zip(&order).all(|(&x, &i)| x == values[i as usize]),
                 "{n}"
             );
-            let records: Vec<F64x4> = (0..n)
-                .map(|i| F64x4([i as f64, -(i as f64), 2.0 * i as f64, 1.0]))
+            let records: Vec<FluidRate> = (0..n)
+                .map(|i| FluidRate::new(i as f64, &Vec3::new(-(i as f64), 2.0 * i as f64, 1.0)))
                 .collect();
             let mut r = records.clone();
             gather_records_through(&mut r, &order, &mut buffer);

@@ -137,14 +137,21 @@ pub struct Predicted {
 }
 
 impl Predicted {
-    /// The fluid's density and P / rho^2 array, at least `n` long, as a
-    /// scratch of u64 for the re-sort (between the re-sort and the
-    /// prediction nothing reads it).
-    pub fn scratch(&mut self, n: usize) -> &mut [u64] {
+    /// The fluid's arrays as scratch for the re-sort (between the re-sort
+    /// and the prediction nothing reads them), each at least `n` long: the
+    /// densities and P / rho^2 as u64 (the sort's keys, then the gathers'
+    /// buffer), the velocities as u32 (the permutation).
+    pub fn scratch(&mut self, n: usize) -> (&mut [u64], &mut [u32]) {
         if self.fluid.len() < n {
             self.fluid.resize(n, PredictedDensity::default());
         }
-        bytemuck::cast_slice_mut(&mut self.fluid[..])
+        if self.vel.len() < n {
+            self.vel.resize(n, Vec3f::zeros());
+        }
+        (
+            bytemuck::cast_slice_mut(&mut self.fluid[..]),
+            bytemuck::cast_slice_mut(&mut self.vel[..]),
+        )
     }
 }
 
@@ -191,7 +198,9 @@ mod tests {
     #[test]
     fn the_scratch_is_as_long_as_asked() {
         let mut p = Predicted::default();
-        assert_eq!(p.scratch(7).len(), 7);
-        assert_eq!(p.scratch(3).len(), 7);
+        let lengths = |(a, b): (&mut [u64], &mut [u32])| (a.len(), b.len());
+        // The velocities hold three u32 each.
+        assert_eq!(lengths(p.scratch(7)), (7, 21));
+        assert_eq!(lengths(p.scratch(3)), (7, 21));
     }
 }

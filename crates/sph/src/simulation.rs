@@ -30,7 +30,7 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
-use crate::fluid_rates::{FluidRatesOut, SurfaceSums, fluid_rates};
+use crate::fluid_rates::{FluidRate, FluidRatesOut, SurfaceSums, fluid_rates};
 use crate::free_surface::floor_surface_density;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
@@ -196,10 +196,10 @@ fn elastic_energy_per_mass(eos: &Tait, rho: f64) -> f64 {
 /// The rates d v / dt and d rho / dt at the current state.
 #[derive(Clone, Debug, Default)]
 struct Rates {
-    /// Per fluid particle, (d rho / dt, d v / dt) in one record: the fluid
-    /// pass sums into these records and adds gravity in place, so the rates
-    /// need no array of their own (32 bytes per particle).
-    fluid: Vec<F64x4>,
+    /// Per fluid particle, (d rho / dt, d v / dt) in one f32 record: the
+    /// fluid pass sums into these records, so the rates need no array of
+    /// their own (16 bytes per particle).
+    fluid: Vec<FluidRate>,
     /// One entry per boundary particle, non-zero only for `rated_boundary`.
     drho_boundary: Vec<f64>,
     /// The boundary particles whose rate was evaluated last (the active
@@ -211,20 +211,19 @@ impl Rates {
     /// d v / dt of fluid particle `i`.
     #[inline]
     fn acc(&self, i: usize) -> Vec3 {
-        let r = &self.fluid[i].0;
-        Vec3::new(r[1], r[2], r[3])
+        self.fluid[i].acc()
     }
 
     /// d rho / dt of fluid particle `i`.
     #[inline]
     fn drho(&self, i: usize) -> f64 {
-        self.fluid[i].0[0]
+        self.fluid[i].drho()
     }
 
     /// The fluid's rates at rest: a state whose rates are still to be evaluated.
     fn zero_fluid(&mut self, n: usize) {
         self.fluid.clear();
-        self.fluid.resize(n, F64x4::default());
+        self.fluid.resize(n, FluidRate::default());
     }
 
     /// The boundary rates that may be non-zero, in `rated_boundary` order.
@@ -309,12 +308,53 @@ struct StepStart {
     totals: Totals,
 }
 
+/// The boundary densities a step changed, as they were at its start, for a
+/// failed step to put back ([`StepStart`]): each wall once, the first time
+/// the step changes it (12 bytes a wall: the half-kicks and the densities
+/// set from the fluid change the active boundary, the same walls two or
+/// three times).
+#[derive(Clone, Debug, Default)]
+struct BoundaryUndo {
+    walls: Vec<u32>,
+    rho: Vec<f64>,
+    /// Where each call's walls start in `walls`: each call's are ascending,
+    /// so a later call finds whether a wall is kept by binary searches.
+    calls: Vec<usize>,
+}
+
+impl BoundaryUndo {
+    fn clear(&mut self) {
+        self.walls.clear();
+        self.rho.clear();
+        self.calls.clear();
+    }
+
+    /// Keeps `rho` of each wall of `changing` (ascending) not kept yet.
+    fn keep(&mut self, changing: &[u32], rho: &[f64]) {
+        let ends = self.calls.iter().skip(1).copied().chain([self.walls.len()]);
+        let lists: Vec<&[u32]> = (self.calls.iter().zip(ends))
+            .map(|(&a, b)| &self.walls[a..b])
+            .collect();
+        let kept = |wall: &u32| lists.iter().any(|l| l.binary_search(wall).is_ok());
+        let new: Vec<u32> = changing.par_iter().copied().filter(|w| !kept(w)).collect();
+        self.calls.push(self.walls.len());
+        self.rho.extend(new.iter().map(|&w| rho[w as usize]));
+        self.walls.extend(new);
+    }
+
+    /// Puts the kept densities back.
+    fn restore(&self, rho: &mut [f64]) {
+        for (&w, &r) in self.walls.iter().zip(&self.rho) {
+            rho[w as usize] = r;
+        }
+    }
+}
+
 /// v_pred = v + dt a, stored: the velocity the rates are evaluated at
 /// (`Simulation::predict`), and the drift's other half ([`drift_velocity`]).
 #[inline(always)]
-fn predicted_velocity(v: &Vec3f, rate: &F64x4, dt: f64) -> Vec3f {
-    let [_, ax, ay, az] = rate.0;
-    store_velocity(&(load_velocity(v) + Vec3::new(ax, ay, az) * dt))
+fn predicted_velocity(v: &Vec3f, rate: &FluidRate, dt: f64) -> Vec3f {
+    store_velocity(&(load_velocity(v) + rate.acc() * dt))
 }
 
 /// The velocity a step drifts by, v' = v + dt/2 a, taken as the mean of v
@@ -360,8 +400,8 @@ pub struct Simulation {
     /// Which fluid particles `clamp_surface_tension` found at the surface
     /// at this step's predicted state (empty without the floor).
     surface_clamped: Vec<bool>,
-    /// (particle, density before) for every boundary density this step changed.
-    boundary_undo: Vec<(u32, f64)>,
+    /// The boundary densities this step changed, as they were at its start.
+    boundary_undo: BoundaryUndo,
     /// What this step needs to go back to its start ([`StepStart`]).
     start: StepStart,
     totals: Totals,
@@ -421,6 +461,7 @@ impl Simulation {
         let mut fluid = fluid;
         // Deviations from the equation of state's rho0 are the finest.
         fluid.rebase(params.eos.rho0);
+        fluid.shrink_to_fit();
         let n = fluid.len();
         let mass_initial = sum_by(n, |i| fluid.mass_at(i));
         let start = StepStart {
@@ -432,7 +473,7 @@ impl Simulation {
             params,
             fluid,
             rates: Rates {
-                fluid: vec![F64x4::default(); n],
+                fluid: vec![FluidRate::default(); n],
                 drho_boundary: vec![0.0; boundary.len()],
                 rated_boundary: Vec::new(),
             },
@@ -446,7 +487,7 @@ impl Simulation {
             volume_sums: Vec::new(),
             surface_sums: Vec::new(),
             surface_clamped: Vec::new(),
-            boundary_undo: Vec::new(),
+            boundary_undo: BoundaryUndo::default(),
             start,
             totals: Totals::default(),
             steps: 0,
@@ -515,7 +556,6 @@ impl Simulation {
         self.half_kick_densities(dt);
         self.drift(dt);
         self.times.integrate += t.elapsed();
-
         let removed = self.remove_outflow(dt);
         self.neighbour_grid();
 
@@ -582,7 +622,7 @@ impl Simulation {
     /// The first fluid particle whose rates are not all finite.
     fn non_finite_rate(&self) -> Option<usize> {
         let rates = &self.rates.fluid;
-        first_where(rates.len(), |i| !rates[i].0.iter().all(|x| x.is_finite()))
+        first_where(rates.len(), |i| !rates[i].is_finite())
     }
 
     fn non_finite_rate_error(&self, i: usize, dt: f64) -> SphError {
@@ -592,8 +632,9 @@ impl Simulation {
             particle: self.fluid.id[i],
             position: self.fluid.pos[i],
             reason: format!(
-                "a non-finite rate (d rho/dt, d v/dt = {:?})",
-                self.rates.fluid[i].0
+                "a non-finite rate (d rho/dt = {}, d v/dt = {:?})",
+                self.rates.drho(i),
+                self.rates.acc(i).as_slice()
             ),
         }
     }
@@ -628,9 +669,7 @@ impl Simulation {
         let removed = std::mem::replace(&mut self.start.removed, self.fluid.empty_like());
         self.fluid.append(removed);
         self.start.rho.clear();
-        for &(i, rho) in self.boundary_undo.iter().rev() {
-            self.boundary.rho[i as usize] = rho;
-        }
+        self.boundary_undo.restore(&mut self.boundary.rho);
         self.totals = self.start.totals;
         // The fluid is in the failed step's cell order (and what left is at
         // the end): the re-sort puts it in its own. Its rates are then
@@ -786,7 +825,7 @@ impl Simulation {
         (&mut self.fluid.rho_deviation)
             .into_par_iter()
             .zip(rates)
-            .for_each(|(d, rate)| *d = (*d as f64 + rate.0[0] * half) as f32);
+            .for_each(|(d, rate)| *d = (*d as f64 + rate.drho() * half) as f32);
         if !self.params.boundary.integrates_wall_density() {
             return;
         }
@@ -796,8 +835,7 @@ impl Simulation {
         // boundary has a rate; every other density stays as it is.
         let (rated, drho) = (&self.rates.rated_boundary, &self.rates.drho_boundary);
         let rho = &mut self.boundary.rho;
-        self.boundary_undo
-            .par_extend(rated.par_iter().map(|&i| (i, rho[i as usize])));
+        self.boundary_undo.keep(rated, rho);
         update_at(rated, rho, |i, r| (r + drho[i] * half).max(rho0));
     }
 
@@ -828,8 +866,7 @@ impl Simulation {
             .into_par_iter()
             .zip((&self.pred.vel, &self.rates.fluid))
             .for_each(|(v, (v_pred, rate))| {
-                let [_, ax, ay, az] = rate.0;
-                *v = store_velocity(&(drift_velocity(v, v_pred) + Vec3::new(ax, ay, az) * half));
+                *v = store_velocity(&(drift_velocity(v, v_pred) + rate.acc() * half));
             });
     }
 
@@ -902,18 +939,21 @@ impl Simulation {
         let t = Instant::now();
         // The predicted state is free until `predict`: its densities' array
         // (8 bytes per particle) holds the sort's keys and carries the
-        // reordering, which then allocate nothing but the permutation.
+        // reordering, and its velocities' the permutation, so that these
+        // allocate nothing.
         let n = self.fluid.len();
-        let buffer = self.pred.scratch(n);
-        let order = self.grid.update_fluid_in(&self.fluid.pos, &mut buffer[..n]);
-        self.fluid.permute(&order, buffer);
-        gather_records_through(&mut self.rates.fluid, &order, buffer);
+        let (buffer, order) = self.pred.scratch(n);
+        let order = &mut order[..n];
+        self.grid
+            .update_fluid_in(&self.fluid.pos, &mut buffer[..n], order);
+        self.fluid.permute(order, buffer);
+        gather_records_through(&mut self.rates.fluid, order, buffer);
         // Only within a step (`StepStart`); empty otherwise.
         if !self.start.rho.is_empty() {
-            gather_through(&mut self.start.rho, &order, buffer);
+            gather_through(&mut self.start.rho, order, buffer);
         }
         if !self.volume_sums.is_empty() {
-            gather_through(&mut self.volume_sums, &order, buffer);
+            gather_through(&mut self.volume_sums, order, buffer);
         }
         self.times.neighbour_grid += t.elapsed();
     }
@@ -942,7 +982,7 @@ impl Simulation {
             ))
             .for_each(|((v_pred, stored), (v, deviation, rate))| {
                 *v_pred = predicted_velocity(v, rate, dt);
-                let r = rho0 + *deviation as f64 + rate.0[0] * half;
+                let r = rho0 + *deviation as f64 + rate.drho() * half;
                 *stored = PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r));
             });
         self.clamp_surface_tension();
@@ -976,10 +1016,11 @@ impl Simulation {
             KernelKind::WendlandC2 => self.boundary_density_from_fluid(WendlandC2::new(h)),
         };
         let eos = self.params.eos;
+        // All the active boundary, of which those with fluid near change.
+        (self.boundary_undo).keep(&self.grid.active_boundary, &self.boundary.rho);
         for (&i, r) in self.grid.active_boundary.iter().zip(rho) {
             let Some(r) = r else { continue };
             let i = i as usize;
-            self.boundary_undo.push((i as u32, self.boundary.rho[i]));
             self.boundary.rho[i] = r;
             self.pred.boundary[i] = PredictedDensity::new(r, eos.rho0, eos.pressure(r) / (r * r));
         }
@@ -1443,12 +1484,7 @@ mod tests {
             sim.step(1.0).unwrap();
         }
         assert_eq!(sim.steps(), steps + 50);
-        assert!(
-            sim.rates
-                .fluid
-                .iter()
-                .all(|r| r.0.iter().all(|x| x.is_finite()))
-        );
+        assert!(sim.rates.fluid.iter().all(|r| r.is_finite()));
         assert!((sim.mass_now() - sim.mass_initial()).abs() < 1e-12 * sim.mass_initial());
     }
 

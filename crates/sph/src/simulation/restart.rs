@@ -7,8 +7,8 @@
 use super::{Simulation, Totals};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
+use crate::fluid_rates::FluidRate;
 use crate::particles::{FluidParticles, Vec3};
-use crate::simd::F64x4;
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 
@@ -150,7 +150,7 @@ impl Simulation {
         self.fluid = state.fluid.into_owned();
         self.boundary.rho = state.boundary_rho.into_owned();
         self.rates.fluid = (state.acc.iter().zip(state.drho.iter()))
-            .map(|(a, &d)| F64x4([d, a.x, a.y, a.z]))
+            .map(|(a, &d)| FluidRate::new(d, a))
             .collect();
         self.volume_sums = state.volume_sums.into_owned();
         let rated = state.rated_boundary.into_owned();
