@@ -217,8 +217,13 @@ impl OccupiedCells {
     /// layer of cells one cell thick, contiguous in key order).
     pub fn layers(&self, lattice: &CellLattice) -> Vec<u64> {
         let per_x = lattice.dims[1] * lattice.dims[2];
-        let mut layers: Vec<u64> = self.keys.iter().map(|&k| k / per_x).collect();
-        layers.dedup();
+        // Deduplicated as found: a few hundred layers, not a cell each.
+        let mut layers: Vec<u64> = Vec::new();
+        for x in self.keys.iter().map(|&k| k / per_x) {
+            if layers.last() != Some(&x) {
+                layers.push(x);
+            }
+        }
         layers
     }
 
@@ -481,6 +486,10 @@ impl NeighbourGrid {
     /// the walls' continuity in the fluid pass does not.
     pub fn set_boundary_blocks(&mut self, wanted: bool) {
         self.boundary_blocks = wanted;
+        if !wanted {
+            // The room of those built before (a run's start builds them).
+            self.boundary_fluid = Vec::new();
+        }
     }
 
     /// Rebuilds the fluid side of the grid; returns the permutation the caller
