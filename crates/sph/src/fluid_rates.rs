@@ -59,6 +59,7 @@ use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use std::ops::Range;
+use std::sync::{Mutex, PoisonError};
 
 /// One fluid particle's rates, d rho / dt (eq. 3, with diffusion) and
 /// d v / dt (eq. 4, with gravity), stored in f32: 16 bytes instead of 32.
@@ -215,6 +216,7 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
         -Vec3::z()
     };
     let bands = plan_bands(sets.grid);
+    let staging_buffers = StagingBuffers::new();
     let mut found = Vec::new();
     for phase in 0..PHASES {
         let fluid = windows(&bands, phase, |b| &b.fluid, sums);
@@ -233,21 +235,23 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
             .collect::<Vec<_>>()
             .into_par_iter()
             .map_init(
-                || (Scratch::<2>::new(), Vec::new()),
-                |(scratch, staging), (((band, mut stored), walls), volume)| {
-                    let mut found = FluidRatesReport::default();
-                    let mut sums = BandSums {
-                        fluid: Staged::zeroed_like(&stored, staging),
-                        walls,
-                        volume,
-                    };
-                    for cell in band.cells.clone() {
-                        cell_pairs::<K, VOLUME>(
-                            sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
-                        );
-                    }
-                    sums.fluid.add_into(&mut stored);
-                    found
+                Scratch::<2>::new,
+                |scratch, (((band, mut stored), walls), volume)| {
+                    staging_buffers.with(|staging| {
+                        let mut found = FluidRatesReport::default();
+                        let mut sums = BandSums {
+                            fluid: Staged::zeroed_like(&stored, staging),
+                            walls,
+                            volume,
+                        };
+                        for cell in band.cells.clone() {
+                            cell_pairs::<K, VOLUME>(
+                                sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
+                            );
+                        }
+                        sums.fluid.add_into(&mut stored);
+                        found
+                    })
                 },
             )
             .collect();
@@ -419,6 +423,30 @@ impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
 /// per evaluation, each time to 2^-24 of a partial sum. The buffer is one
 /// band's (about 1/64 of the fluid), kept by each worker.
 struct Staged;
+
+/// One staging buffer per worker of the pool, kept for one evaluation:
+/// bands reuse their worker's buffer. (A buffer allocated per band, a few
+/// hundred kB and so mapped afresh under the CLI's allocator policy, cost its
+/// pages' faults every time: 5-8 % of the pass at 1M.)
+struct StagingBuffers(Vec<Mutex<Vec<F64x4>>>);
+
+impl StagingBuffers {
+    /// None allocated yet, one slot per worker and one for a caller outside
+    /// the pool.
+    fn new() -> Self {
+        let slots = rayon::current_num_threads() + 1;
+        Self((0..slots).map(|_| Mutex::default()).collect())
+    }
+
+    /// Runs `f` with this worker's buffer (never contended: a worker runs
+    /// one band at a time, and `f` starts no parallel work).
+    fn with<R>(&self, f: impl FnOnce(&mut Vec<F64x4>) -> R) -> R {
+        let outside = self.0.len() - 1;
+        let slot = rayon::current_thread_index().map_or(outside, |i| i.min(outside));
+        let mut buffer = self.0[slot].lock().unwrap_or_else(PoisonError::into_inner);
+        f(&mut buffer)
+    }
+}
 
 impl Staged {
     /// A zeroed f64 window over `buffer` with `stored`'s parts.
