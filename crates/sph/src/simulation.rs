@@ -312,34 +312,40 @@ struct StepStart {
 /// failed step to put back ([`StepStart`]): each wall once, the first time
 /// the step changes it (12 bytes a wall: the half-kicks and the densities
 /// set from the fluid change the active boundary, the same walls two or
-/// three times).
+/// three times), found by one bit per boundary particle.
 #[derive(Clone, Debug, Default)]
 struct BoundaryUndo {
     walls: Vec<u32>,
     rho: Vec<f64>,
-    /// Where each call's walls start in `walls`: each call's are ascending,
-    /// so a later call finds whether a wall is kept by binary searches.
-    calls: Vec<usize>,
+    /// Bit `w % 64` of word `w / 64`: wall `w` is in `walls`. (A binary
+    /// search in the earlier calls' lists cost 1.3 ms a step over
+    /// Malpasset's 10^5 active walls at 10 m.)
+    kept: Vec<u64>,
 }
 
 impl BoundaryUndo {
     fn clear(&mut self) {
+        for &w in &self.walls {
+            self.kept[w as usize / 64] &= !(1 << (w % 64));
+        }
         self.walls.clear();
         self.rho.clear();
-        self.calls.clear();
     }
 
-    /// Keeps `rho` of each wall of `changing` (ascending) not kept yet.
+    /// Keeps `rho` of each wall of `changing` not kept yet.
     fn keep(&mut self, changing: &[u32], rho: &[f64]) {
-        let ends = self.calls.iter().skip(1).copied().chain([self.walls.len()]);
-        let lists: Vec<&[u32]> = (self.calls.iter().zip(ends))
-            .map(|(&a, b)| &self.walls[a..b])
-            .collect();
-        let kept = |wall: &u32| lists.iter().any(|l| l.binary_search(wall).is_ok());
-        let new: Vec<u32> = changing.par_iter().copied().filter(|w| !kept(w)).collect();
-        self.calls.push(self.walls.len());
-        self.rho.extend(new.iter().map(|&w| rho[w as usize]));
-        self.walls.extend(new);
+        let words = rho.len().div_ceil(64);
+        if self.kept.len() < words {
+            self.kept.resize(words, 0);
+        }
+        for &w in changing {
+            let (word, bit) = (&mut self.kept[w as usize / 64], 1 << (w % 64));
+            if *word & bit == 0 {
+                *word |= bit;
+                self.walls.push(w);
+                self.rho.push(rho[w as usize]);
+            }
+        }
     }
 
     /// Puts the kept densities back.
