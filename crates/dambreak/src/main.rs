@@ -124,6 +124,14 @@ fn set_threads(threads: Option<usize>) -> Result<(), ExitCode> {
     Ok(())
 }
 
+/// Runs `work` on a thread of the pool: the solver's parallel loops, some
+/// thirty a step, are then started from inside the pool (the caller takes
+/// part in them) instead of each being handed over to the pool and waited
+/// for by a thread outside it, which cost two context switches per loop.
+fn on_pool<R: Send>(work: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| work())
+}
+
 /// Reads a case, applies `--set` overrides and checks it; prints the error.
 /// Returns the case and the file's text.
 fn load_case(case: &std::path::Path, set: &[String]) -> Result<(Case, String), ExitCode> {
@@ -218,7 +226,7 @@ fn main() -> ExitCode {
                 overwrite,
                 force,
             };
-            run_exit(run::run(&parsed, &opts), &case)
+            run_exit(on_pool(|| run::run(&parsed, &opts)), &case)
         }
         Command::Resume {
             dir,
@@ -230,7 +238,7 @@ fn main() -> ExitCode {
             if let Err(code) = set_threads(threads).and_then(|_| check_until(until)) {
                 return code;
             }
-            run_exit(run::resume(&dir, until, quiet, force), &dir)
+            run_exit(on_pool(|| run::resume(&dir, until, quiet, force)), &dir)
         }
         Command::Check { case, set } => {
             let parsed = match load_case(&case, &set) {
@@ -272,7 +280,7 @@ fn main() -> ExitCode {
                 warmup_steps,
                 h_over_dx,
             };
-            match bench::bench(&opts) {
+            match on_pool(|| bench::bench(&opts)) {
                 Ok(report) if json => {
                     println!(
                         "{}",
