@@ -66,7 +66,9 @@ use std::sync::{Mutex, PoisonError};
 ///
 /// The pass sums every share in f64 and rounds only where it adds a band's
 /// sums into the record ([`FluidRate::add`]): at most four times per
-/// particle and evaluation (`Staged`). The rates are read back as f64.
+/// particle and evaluation (`Staged`); bed friction, where the scheme has
+/// it, adds its drag once more (`bed_friction`). The rates are read back as
+/// f64.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(16))]
 pub struct FluidRate {
