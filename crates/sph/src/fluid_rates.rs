@@ -218,7 +218,7 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
         -Vec3::z()
     };
     let bands = plan_bands(sets.grid);
-    let staging_buffers = StagingBuffers::new();
+    let workers = Workers::new();
     let mut found = Vec::new();
     for phase in 0..PHASES {
         let fluid = windows(&bands, phase, |b| &b.fluid, sums);
@@ -236,26 +236,29 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
             .map(|b| (b, volumes.next()))
             .collect::<Vec<_>>()
             .into_par_iter()
-            .map_init(
-                Scratch::<2>::new,
-                |scratch, (((band, mut stored), walls), volume)| {
-                    staging_buffers.with(|staging| {
-                        let mut found = FluidRatesReport::default();
-                        let mut sums = BandSums {
-                            fluid: Staged::zeroed_like(&stored, staging),
-                            walls,
-                            volume,
-                        };
-                        for cell in band.cells.clone() {
-                            cell_pairs::<K, VOLUME>(
-                                sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
-                            );
-                        }
-                        sums.fluid.add_into(&mut stored);
-                        found
-                    })
-                },
-            )
+            // One band a job: their costs differ by orders of magnitude
+            // over terrain (a flood one or two particles deep beside the
+            // reservoir), and rayon's adaptive split left one worker a
+            // run of bands the other could not take (Malpasset at 10 m
+            // late in the flood: the pass took 1.3 times as long).
+            .with_max_len(1)
+            .map(|(((band, mut stored), walls), volume)| {
+                workers.with(|Worker { scratch, staging }| {
+                    let mut found = FluidRatesReport::default();
+                    let mut sums = BandSums {
+                        fluid: Staged::zeroed_like(&stored, staging),
+                        walls,
+                        volume,
+                    };
+                    for cell in band.cells.clone() {
+                        cell_pairs::<K, VOLUME>(
+                            sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
+                        );
+                    }
+                    sums.fluid.add_into(&mut stored);
+                    found
+                })
+            })
             .collect();
         found.extend(of_phase);
     }
@@ -426,27 +429,34 @@ impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
 /// band's (about 1/64 of the fluid), kept by each worker.
 struct Staged;
 
-/// One staging buffer per worker of the pool, kept for one evaluation:
-/// bands reuse their worker's buffer. (A buffer allocated per band, a few
-/// hundred kB and so mapped afresh under the CLI's allocator policy, cost its
-/// pages' faults every time: 5-8 % of the pass at 1M.)
-struct StagingBuffers(Vec<Mutex<Vec<F64x4>>>);
+/// What a worker of the pool needs for a band, kept for one evaluation and
+/// reused by the worker's next band: the neighbour search's scratch, and
+/// the staging buffer. (A buffer allocated per band, a few hundred kB and
+/// so mapped afresh under the CLI's allocator policy, cost its pages'
+/// faults every time: 5-8 % of the pass at 1M.)
+#[derive(Default)]
+struct Worker {
+    scratch: Scratch<2>,
+    staging: Vec<F64x4>,
+}
 
-impl StagingBuffers {
-    /// None allocated yet, one slot per worker and one for a caller outside
-    /// the pool.
+/// One [`Worker`] per thread of the pool, and one for a caller outside it.
+struct Workers(Vec<Mutex<Worker>>);
+
+impl Workers {
+    /// None allocated yet.
     fn new() -> Self {
         let slots = rayon::current_num_threads() + 1;
         Self((0..slots).map(|_| Mutex::default()).collect())
     }
 
-    /// Runs `f` with this worker's buffer (never contended: a worker runs
+    /// Runs `f` with this worker's state (never contended: a worker runs
     /// one band at a time, and `f` starts no parallel work).
-    fn with<R>(&self, f: impl FnOnce(&mut Vec<F64x4>) -> R) -> R {
+    fn with<R>(&self, f: impl FnOnce(&mut Worker) -> R) -> R {
         let outside = self.0.len() - 1;
         let slot = rayon::current_thread_index().map_or(outside, |i| i.min(outside));
-        let mut buffer = self.0[slot].lock().unwrap_or_else(PoisonError::into_inner);
-        f(&mut buffer)
+        let mut worker = self.0[slot].lock().unwrap_or_else(PoisonError::into_inner);
+        f(&mut worker)
     }
 }
 

@@ -115,6 +115,13 @@ pub(crate) fn slab_on_a_floor<K: SmoothingKernel>(
     (fluid, sums)
 }
 
+/// Whether the floor raises a particle to `rho0`: its kernel sum `sum` is
+/// below `beta` and its density below `rho0` (`deviation` from it < 0).
+#[inline(always)]
+pub fn floor_raises(deviation: f32, sum: f64, beta: f64) -> bool {
+    sum < beta && deviation < 0.0
+}
+
 /// Raises to `rho0` the density of every particle whose kernel sum is below
 /// `beta` and whose density is below `rho0`; returns how many it raised.
 /// The densities are the fluid's stored deviations from rho0
@@ -124,7 +131,7 @@ pub fn floor_surface_density(deviation: &mut [f32], sums: &[f64], beta: f64) -> 
         .par_iter_mut()
         .zip(sums)
         .map(|(d, &s)| {
-            if s < beta && *d < 0.0 {
+            if floor_raises(*d, s, beta) {
                 *d = 0.0;
                 1
             } else {

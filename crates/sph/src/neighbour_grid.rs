@@ -562,11 +562,12 @@ impl NeighbourGrid {
         }
         self.active_boundary.clear();
         self.active_boundary_cell.clear();
+        // Whole cells at a time (10^5 walls a step on Malpasset at 10 m).
         for (k, &u) in active.iter().enumerate() {
-            for i in bc.particles(u as usize) {
-                self.active_boundary.push(i as u32);
-                self.active_boundary_cell.push(k as u32);
-            }
+            let walls = bc.particles(u as usize);
+            let len = walls.len();
+            (self.active_boundary).extend(walls.start as u32..walls.end as u32);
+            (self.active_boundary_cell).extend(std::iter::repeat_n(k as u32, len));
         }
         self.active_boundary_cells = active;
     }

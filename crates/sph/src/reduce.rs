@@ -11,7 +11,8 @@
 
 use rayon::prelude::*;
 
-const CHUNK: usize = 4096;
+/// The fixed chunk the reductions (and the passes that sum as they go) cut 0..n into.
+pub(crate) const CHUNK: usize = 4096;
 
 /// Sum of `f(i)` for i in 0..n, bit-identical for any thread count.
 pub fn sum_by(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {

@@ -5,7 +5,8 @@
 //!
 //! 1. `time_step`: dt from the current state (acoustic, force, viscous criteria);
 //! 2. `integrate` (first half): rho += dt/2 drho/dt; x += dt v', with
-//!    v' = v + dt/2 a (v itself is kicked only once the step is healthy);
+//!    v' = v + dt/2 a (v itself is kicked only once the step is healthy),
+//!    in one pass with the next stage's count (`integrate.rs`);
 //! 3. `outflow`: fluid that left the domain or entered a sink is removed, its mass counted;
 //! 4. `neighbour_grid`: fluid re-sorted by cell, block ranges rebuilt;
 //! 5. `wall_density`: at the predicted state v' + dt/2 a, rho + dt/2 drho/dt,
@@ -15,12 +16,13 @@
 //!    momentum (eq. 4) of the fluid at the same predicted state, and every
 //!    active wall particle's continuity rate (eq. 3), in one pass over the
 //!    fluid's pairs ([`crate::fluid_rates`]);
-//! 7. `integrate` (second half): rho += dt/2 drho_new, and the end's
-//!    velocity v' + dt/2 a_new;
-//! 8. `diagnostics`: NaN and density-band checks, and only then the new
-//!    velocities written; on failure the state goes back to the start of
-//!    the step, without a copy of it (`StepStart`), its rates are
-//!    evaluated afresh there, and the failing state is kept for output.
+//! 7. `diagnostics`: the new rates checked for NaN, the energy's rates;
+//! 8. `integrate` (second half): rho += dt/2 drho_new, the free-surface
+//!    floor, and the end checked (finite, densities within the band) in
+//!    one pass; only then the end's velocities v' + dt/2 a_new written. On
+//!    failure the state goes back to the start of the step, without a copy
+//!    of it (`StepStart`), its rates are evaluated afresh there, and the
+//!    failing state is kept for output.
 
 use crate::bed_friction::{BedFriction, add_bed_friction};
 use crate::boundary_model::{
@@ -31,7 +33,6 @@ use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
 use crate::fluid_rates::{FluidRate, FluidRatesOut, SurfaceSums, fluid_rates};
-use crate::free_surface::floor_surface_density;
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms, Tension};
@@ -51,6 +52,7 @@ use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod integrate;
 mod restart;
 pub use restart::SimulationState;
 
@@ -526,11 +528,11 @@ impl Simulation {
     pub fn step(&mut self, t_end: f64) -> Result<StepReport, SphError> {
         self.boundary_undo.clear();
         let t = Instant::now();
-        let v_max = self.max_speed();
+        let (v_max, a_max) = self.largest_speed_and_acceleration();
         self.follow_flow(v_max);
         self.times.diagnostics += t.elapsed();
         let t = Instant::now();
-        let (mut dt, mut limiter) = self.time_step(v_max);
+        let (mut dt, mut limiter) = self.time_step(v_max, a_max);
         if self.totals.time + dt >= t_end {
             dt = (t_end - self.totals.time).max(0.0);
             limiter = Limiter::EndOfRun;
@@ -557,12 +559,10 @@ impl Simulation {
             });
         }
 
-        self.keep_step_start();
         let t = Instant::now();
-        self.half_kick_densities(dt);
-        self.drift(dt);
+        let leaving = self.first_half(dt);
         self.times.integrate += t.elapsed();
-        let removed = self.remove_outflow(dt);
+        let removed = self.remove_outflow(dt, leaving);
         self.neighbour_grid();
 
         let t = Instant::now();
@@ -587,18 +587,14 @@ impl Simulation {
 
         let t = Instant::now();
         self.integrate_energy(dt, power_before);
-        self.half_kick_densities(dt);
-        self.floor_free_surface();
+        let unhealthy = self.second_half(dt);
         self.totals.time += dt;
         self.steps += 1;
         self.interactions += interactions;
         self.active_boundary_steps += self.grid.active_boundary.len() as u64;
         self.times.integrate += t.elapsed();
-
-        let t = Instant::now();
-        let health = self.check_health(dt);
-        self.times.diagnostics += t.elapsed();
-        if let Err(e) = health {
+        if let Some(i) = unhealthy {
+            let e = self.health_error(i, dt);
             self.steps -= 1;
             return Err(self.return_to_step_start(dt, e, true));
         }
@@ -614,15 +610,6 @@ impl Simulation {
             interactions,
             removed,
         })
-    }
-
-    /// Keeps what [`Simulation::return_to_step_start`] needs ([`StepStart`]).
-    fn keep_step_start(&mut self) {
-        let start = &mut self.start;
-        start.rho.clear();
-        start.rho.par_extend(self.fluid.rho_deviation.par_iter());
-        start.removed = self.fluid.empty_like();
-        start.totals = self.totals;
     }
 
     /// The first fluid particle whose rates are not all finite.
@@ -691,33 +678,6 @@ impl Simulation {
         }
         self.evaluate_rates();
         error
-    }
-
-    /// The free-surface density floor ([`crate::free_surface`]), if the
-    /// scheme has it: at the step's new state, from the kernel sums of the
-    /// step's rate evaluation (at the new positions).
-    ///
-    /// The elastic energy it takes is booked only for particles that were
-    /// not at the surface in the step's evaluation: those that were had no
-    /// tension there (`clamp_surface_tension`), so no work was done on
-    /// their way below rho0 and there is nothing to book.
-    fn floor_free_surface(&mut self) {
-        let Some(beta) = self.params.free_surface_floor else {
-            return;
-        };
-        let (sums, clamped) = (&self.volume_sums, &self.surface_clamped);
-        let eos = self.params.eos;
-        let f = &self.fluid;
-        let taken = sum_by(f.len(), |i| {
-            if sums[i] < beta && f.rho_deviation[i] < 0.0 && !clamped[i] {
-                f.mass_at(i) * elastic_energy_per_mass(&eos, f.rho_at(i))
-            } else {
-                0.0
-            }
-        });
-        let raised = floor_surface_density(&mut self.fluid.rho_deviation, sums, beta);
-        self.totals.energy.free_surface_floor += taken;
-        tracing::trace!(raised, taken, "free-surface density floor");
     }
 
     /// With the free-surface floor: the particles at the surface in the
@@ -808,9 +768,7 @@ impl Simulation {
         )
     }
 
-    fn time_step(&self, v_max: f64) -> (f64, Limiter) {
-        let n = self.fluid.len();
-        let a_max = max_by(n, |i| self.rates.acc(i).norm());
+    fn time_step(&self, v_max: f64, a_max: f64) -> (f64, Limiter) {
         let p = &self.params;
         stable_dt(
             &p.time_step,
@@ -822,41 +780,6 @@ impl Simulation {
         )
     }
 
-    /// Half a kick of the densities, rho += dt/2 drho/dt (the fluid's and
-    /// the dynamic walls'); the velocities are kicked once, at the end
-    /// ([`Simulation::kick_velocities`]).
-    fn half_kick_densities(&mut self, dt: f64) {
-        let half = 0.5 * dt;
-        let rates = &self.rates.fluid;
-        (&mut self.fluid.rho_deviation)
-            .into_par_iter()
-            .zip(rates)
-            .for_each(|(d, rate)| *d = (*d as f64 + rate.drho() * half) as f32);
-        if !self.params.boundary.integrates_wall_density() {
-            return;
-        }
-        let rho0 = self.params.eos.rho0;
-        // Boundary densities below rho0 would pull fluid onto the wall; clamp
-        // them as DualSPHysics does for its dynamic boundaries. Only the rated
-        // boundary has a rate; every other density stays as it is.
-        let (rated, drho) = (&self.rates.rated_boundary, &self.rates.drho_boundary);
-        let rho = &mut self.boundary.rho;
-        self.boundary_undo.keep(rated, rho);
-        update_at(rated, rho, |i, r| (r + drho[i] * half).max(rho0));
-    }
-
-    /// x += dt v', v' = v + dt/2 a ([`drift_velocity`]).
-    fn drift(&mut self, dt: f64) {
-        let (vel, rates) = (&self.fluid.vel, &self.rates.fluid);
-        self.fluid
-            .pos
-            .par_iter_mut()
-            .zip((vel, rates))
-            .for_each(|(x, (v, rate))| {
-                *x += drift_velocity(v, &predicted_velocity(v, rate, dt)) * dt;
-            });
-    }
-
     /// The velocity at the end of the step, v' + dt/2 a_new, of fluid
     /// particle `i` (once the rates at the end are in).
     #[inline(always)]
@@ -864,22 +787,14 @@ impl Simulation {
         drift_velocity(&self.fluid.vel[i], &self.pred.vel[i]) + self.rates.acc(i) * (0.5 * dt)
     }
 
-    /// The step's end: every velocity to v' + dt/2 a_new, once the step has
-    /// been found healthy.
-    fn kick_velocities(&mut self, dt: f64) {
-        let half = 0.5 * dt;
-        (&mut self.fluid.vel)
-            .into_par_iter()
-            .zip((&self.pred.vel, &self.rates.fluid))
-            .for_each(|(v, (v_pred, rate))| {
-                *v = store_velocity(&(drift_velocity(v, v_pred) + rate.acc() * half));
-            });
-    }
-
-    /// Removes fluid outside the domain or inside the sink; returns how many.
+    /// Removes fluid outside the domain or inside the sink; returns how many
+    /// (`leaving`, counted by the drift: nothing to do when none left).
     /// What it removes is kept as it was at the step's start (`StepStart`),
     /// from the drift `dt` and the half-kick's rates.
-    fn remove_outflow(&mut self, dt: f64) -> usize {
+    fn remove_outflow(&mut self, dt: f64, leaving: usize) -> usize {
+        if leaving == 0 {
+            return 0;
+        }
         // 0: stays, 1: left the domain, 2: absorbed by the sink.
         let fate: Vec<u8> = self
             .fluid
@@ -1168,49 +1083,6 @@ impl Simulation {
     fn drift_velocity_now(&self, i: usize, dt: f64) -> Vec3 {
         let v = &self.fluid.vel[i];
         drift_velocity(v, &predicted_velocity(v, &self.rates.fluid[i], dt))
-    }
-
-    /// The step's end is sane: positions and the velocities it would
-    /// store finite, densities within the band.
-    fn check_health(&self, dt: f64) -> Result<(), SphError> {
-        let (lo, hi) = self.params.density_band;
-        let rho0 = self.params.eos.rho0;
-        let f = &self.fluid;
-        let finite = |i: usize| {
-            let v = store_velocity(&self.end_velocity(i, dt));
-            f.pos[i].iter().all(|x| x.is_finite())
-                && v.iter().all(|x| x.is_finite())
-                && f.rho_deviation[i].is_finite()
-        };
-        let bad = first_where(f.len(), |i| {
-            let r = f.rho_at(i) / rho0;
-            !(finite(i) && r >= lo && r <= hi)
-        });
-        match bad {
-            None => Ok(()),
-            Some(i) => {
-                let reason = if !finite(i) {
-                    format!(
-                        "a non-finite state (velocity {:?}, density {})",
-                        self.end_velocity(i, dt).as_slice(),
-                        f.rho_at(i)
-                    )
-                } else {
-                    format!(
-                        "density {:.2} kg/m^3 = {:.3} rho0, outside the band [{lo}, {hi}] rho0",
-                        f.rho_at(i),
-                        f.rho_at(i) / rho0
-                    )
-                };
-                Err(SphError::Unstable {
-                    step: self.steps,
-                    time: self.totals.time,
-                    particle: f.id[i],
-                    position: f.pos[i],
-                    reason,
-                })
-            }
-        }
     }
 
     // ---- read access for drivers and diagnostics ----
