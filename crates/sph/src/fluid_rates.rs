@@ -26,13 +26,15 @@
 //! same product as the fluid's share with the fluid's mass), added into the
 //! wall's rate, so the walls need no pass of their own.
 //!
-//! Writing into b and into walls makes the pass a scatter, so it runs in
-//! sweeps over bands of cells (a few rows of y in one layer of x,
+//! Writing into b and into walls makes the pass a scatter, so it runs over
+//! bands of cells (a few rows of y in one layer of x,
 //! [`OccupiedCells::layers`]) that reach only their own and the
-//! neighbouring rows and layers (`plan_bands`): the bands of one sweep write into disjoint
-//! particles and are evaluated side by side. Each particle's sums get their
-//! terms in an order fixed by the cells alone, whatever the threads do: the
-//! results do not depend on the thread count.
+//! neighbouring rows and layers (`plan_bands`), and each band waits only
+//! for the earlier bands it shares a particle with ([`crate::band_schedule`]):
+//! the bands are numbered in six phases whose bands write into disjoint
+//! particles, so a chain of waits is at most six bands long. Each
+//! particle's sums get their terms in an order fixed by the cells alone,
+//! whatever the threads do: the results do not depend on the thread count.
 //!
 //! The fluid's rates are stored in f32 ([`FluidRate`]), but summed in f64:
 //! each band sums its shares into an f64 buffer of its own and adds it into
@@ -43,6 +45,7 @@
 //! only the order of the sums and those roundings differ from a
 //! pair-by-pair loop (which the flow then amplifies; README, Performance).
 
+use crate::band_schedule::{Schedule, Shared};
 use crate::continuity;
 use crate::density_diffusion::DensityDiffusion;
 use crate::interaction::{PairSets, SetView};
@@ -57,7 +60,6 @@ use crate::neighbour_grid::OccupiedCells;
 use crate::particles::Vec3;
 use crate::simd::{F64x4, Real, splat3};
 use nalgebra::Vector3;
-use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::{Mutex, PoisonError};
 
@@ -218,59 +220,51 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
         -Vec3::z()
     };
     let bands = plan_bands(sets.grid);
+    let schedule = schedule(&bands);
     let workers = Workers::new();
-    let mut found = Vec::new();
-    for phase in 0..PHASES {
-        let fluid = windows(&bands, phase, |b| &b.fluid, sums);
-        let walls = windows(&bands, phase, |b| &b.walls, drho_boundary);
-        let volumes = if VOLUME {
-            windows(&bands, phase, |b| &b.fluid, surface_sums)
-        } else {
-            Vec::new()
+    let (fluid, walls) = (Shared::new(sums), Shared::new(drho_boundary));
+    let volumes = Shared::new(surface_sums);
+    let reports: Vec<Mutex<FluidRatesReport>> = bands.iter().map(|_| Mutex::default()).collect();
+    schedule.run(|k| {
+        let band = &bands[k];
+        // SAFETY: the schedule orders every two bands that write into the
+        // same particle of either set (`schedule`), so no two parts in use
+        // at once overlap.
+        let (mut stored, walls, volume) = unsafe {
+            (
+                Window::of(&fluid, &band.fluid),
+                Window::of(&walls, &band.walls),
+                VOLUME.then(|| Window::of(&volumes, &band.fluid)),
+            )
         };
-        let mut volumes = volumes.into_iter();
-        let of_phase = bands.iter().filter(|b| b.phase == phase);
-        // Collected, then added in band order: the same sum whatever the
-        // threads did.
-        let of_phase: Vec<FluidRatesReport> = (of_phase.zip(fluid).zip(walls))
-            .map(|b| (b, volumes.next()))
-            .collect::<Vec<_>>()
-            .into_par_iter()
-            // One band a job: their costs differ by orders of magnitude
-            // over terrain (a flood one or two particles deep beside the
-            // reservoir), and rayon's adaptive split left one worker a
-            // run of bands the other could not take (Malpasset at 10 m
-            // late in the flood: the pass took 1.3 times as long).
-            .with_max_len(1)
-            .map(|(((band, mut stored), walls), volume)| {
-                workers.with(|Worker { scratch, staging }| {
-                    let mut found = FluidRatesReport::default();
-                    let mut sums = BandSums {
-                        fluid: Staged::zeroed_like(&stored, staging),
-                        walls,
-                        volume,
-                    };
-                    for cell in band.cells.clone() {
-                        cell_pairs::<K, VOLUME>(
-                            sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
-                        );
-                    }
-                    sums.fluid.add_into(&mut stored);
-                    found
-                })
-            })
-            .collect();
-        found.extend(of_phase);
-    }
-    found
-        .iter()
-        .fold(FluidRatesReport::default(), |total, job| FluidRatesReport {
+        workers.with(|Worker { scratch, staging }| {
+            let mut sums = BandSums {
+                fluid: Staged::zeroed_like(&stored, staging),
+                walls,
+                volume,
+            };
+            let mut found = FluidRatesReport::default();
+            for cell in band.cells.clone() {
+                cell_pairs::<K, VOLUME>(
+                    sets, diffusion, terms, &down, cell, scratch, &mut sums, &mut found,
+                );
+            }
+            sums.fluid.add_into(&mut stored);
+            *reports[k].lock().unwrap_or_else(PoisonError::into_inner) = found;
+        })
+    });
+    // Added in band order: the same sum whatever the threads did.
+    let reports = reports.into_iter();
+    (reports.map(|r| r.into_inner().unwrap_or_else(PoisonError::into_inner))).fold(
+        FluidRatesReport::default(),
+        |total, job| FluidRatesReport {
             interactions: total.interactions + job.interactions,
             power: ForcePower {
                 pressure: total.power.pressure + job.power.pressure,
                 viscous: total.power.viscous + job.power.viscous,
             },
-        })
+        },
+    )
 }
 
 /// Rows of cells per band, at least two (see [`plan_bands`]), so that a
@@ -283,14 +277,16 @@ fn rows_per_band(grid: &NeighbourGrid) -> u64 {
     (grid.fluid_layers.len() as u64 * rows / 128).clamp(2, rows.max(2))
 }
 
-/// The number of sweeps: three x colours by two band parities.
+/// The number of phases: three x colours by two band parities.
 const PHASES: usize = 6;
 
 /// A band of cells: those of one layer (one x) in `rows_per_band` rows of
 /// y, and the particles whose sums its pairs write into.
 struct Band {
-    /// `0..PHASES`: which sweep it is evaluated in.
+    /// `0..PHASES`: the bands of one phase write into disjoint particles.
     phase: usize,
+    /// Its layer of cells (x).
+    layer: u64,
     cells: Range<usize>,
     /// Fluid: its own rows and the next one in its layer; the rows from one
     /// before to one after it in the next layer (x + 1), if there is one.
@@ -326,8 +322,11 @@ fn plan_bands(grid: &NeighbourGrid) -> Vec<Band> {
                 continue;
             }
             let around = y0.saturating_sub(1)..y0 + rows + 1;
+            let phase = 2 * (x % 3) as usize + b % 2;
+            debug_assert!(phase < PHASES);
             bands.push(Band {
-                phase: 2 * (x % 3) as usize + b % 2,
+                phase,
+                layer: x,
                 cells: own,
                 fluid: [fluid(x, y0..y0 + rows + 1), fluid(x + 1, around.clone())],
                 walls: [
@@ -338,58 +337,43 @@ fn plan_bands(grid: &NeighbourGrid) -> Vec<Band> {
             });
         }
     }
+    // Phase by phase: a band then waits only for bands of earlier phases
+    // (`schedule`), so no chain of waits is longer than six bands.
+    bands.sort_by_key(|b| b.phase);
     bands
 }
 
-/// For each band of `phase` (in order), the sums it writes into, cut off
-/// `sums` (disjoint within a phase, [`plan_bands`]); `writes` picks which
-/// of the band's ranges.
-fn windows<'a, T: Copy, const N: usize>(
-    bands: &[Band],
-    phase: usize,
-    writes: impl Fn(&Band) -> &[Range<usize>; N],
-    sums: &'a mut [T],
-) -> Vec<Window<'a, T, N>> {
-    let of_phase: Vec<&Band> = bands.iter().filter(|b| b.phase == phase).collect();
-    let mut ranges: Vec<(Range<usize>, usize, usize)> = Vec::new();
-    for (k, band) in of_phase.iter().enumerate() {
-        for (w, r) in writes(band).iter().enumerate() {
-            if !r.is_empty() {
-                ranges.push((r.clone(), k, w));
-            }
-        }
+impl Band {
+    /// Whether this band and `other` write into a common particle of either
+    /// set.
+    fn shares_particles_with(&self, other: &Band) -> bool {
+        let meet = |a: &Range<usize>, b: &Range<usize>| a.start < b.end && b.start < a.end;
+        let any =
+            |a: &[Range<usize>], b: &[Range<usize>]| a.iter().any(|a| b.iter().any(|b| meet(a, b)));
+        any(&self.fluid, &other.fluid) || any(&self.walls, &other.walls)
     }
-    ranges.sort_unstable_by_key(|(r, _, _)| r.start);
-    let mut windows: Vec<Window<'a, T, N>> = (of_phase.iter())
-        .map(|_| Window {
-            parts: std::array::from_fn(|_| Part {
-                offset: usize::MAX,
-                sums: &mut [],
-            }),
-        })
-        .collect();
-    let (mut rest, mut offset) = (sums, 0);
-    for (r, k, w) in ranges {
-        let (_, tail) = rest.split_at_mut(r.start - offset);
-        let (part, tail) = tail.split_at_mut(r.len());
-        windows[k].parts[w] = Part {
-            offset: r.start,
-            sums: part,
-        };
-        (rest, offset) = (tail, r.end);
-    }
-    // An empty part takes the next part's offset (or stays at the end), so
-    // that `Window::add` never picks it.
-    for window in &mut windows {
-        let mut next = usize::MAX;
-        for part in window.parts.iter_mut().rev() {
-            if part.sums.is_empty() {
-                part.offset = next;
-            }
-            next = part.offset;
-        }
-    }
-    windows
+}
+
+/// The order the bands run in: each band after the earlier bands (in the
+/// order of `bands`) it shares a particle with, so that every particle's
+/// sums get their terms in the order of `bands`, however the threads take
+/// them ([`crate::band_schedule`]).
+///
+/// Bands three layers or more apart never share a particle (a band writes
+/// into the fluid of its layer and the next, and the walls of the layers
+/// from one before to one after it), so only the bands of the two layers
+/// either side are looked at.
+fn schedule(bands: &[Band]) -> Schedule {
+    let mut by_layer: Vec<usize> = (0..bands.len()).collect();
+    by_layer.sort_by_key(|&k| bands[k].layer);
+    Schedule::new(bands.len(), |k, earlier| {
+        let x = bands[k].layer;
+        let from = by_layer.partition_point(|&j| bands[j].layer + 2 < x);
+        let near = by_layer[from..]
+            .iter()
+            .take_while(|&&j| bands[j].layer <= x + 2);
+        earlier.extend(near.filter(|&&j| j < k && bands[k].shares_particles_with(&bands[j])));
+    })
 }
 
 /// Some particles' sums: `offset..offset + sums.len()` of their set.
@@ -404,6 +388,38 @@ struct Part<'a, T> {
 /// share is one vector addition; for the walls, d rho / dt.
 struct Window<'a, T, const N: usize> {
     parts: [Part<'a, T>; N],
+}
+
+impl<'a, T, const N: usize> Window<'a, T, N> {
+    /// The parts `ranges` (ascending and disjoint) of `sums`.
+    ///
+    /// # Safety
+    /// As [`Shared::part`]: no other window over an overlapping range in
+    /// use at once.
+    unsafe fn of(sums: &Shared<'a, T>, ranges: &[Range<usize>; N]) -> Self {
+        assert!(
+            (ranges.iter().filter(|r| !r.is_empty()))
+                .zip(ranges.iter().filter(|r| !r.is_empty()).skip(1))
+                .all(|(a, b)| a.end <= b.start),
+            "{ranges:?} overlap or descend"
+        );
+        // SAFETY: the parts of one window are disjoint (checked above), and
+        // other windows' are the caller's promise.
+        let mut parts = ranges.clone().map(|r| Part {
+            offset: r.start,
+            sums: unsafe { sums.part(r) },
+        });
+        // An empty part takes the next part's offset (or the end), so that
+        // `Window::add` never picks it.
+        let mut next = usize::MAX;
+        for part in parts.iter_mut().rev() {
+            if part.sums.is_empty() {
+                part.offset = next;
+            }
+            next = part.offset;
+        }
+        Self { parts }
+    }
 }
 
 impl<T: Copy + std::ops::AddAssign, const N: usize> Window<'_, T, N> {
@@ -870,12 +886,12 @@ mod tests {
 
     /// Every fluid cell is in one band; a band writes into every fluid
     /// particle of its cells' forward blocks and every wall particle of
-    /// their whole blocks (so none outside its window); and the bands of
-    /// one phase write into disjoint particles of either set (so they can
-    /// run side by side). Fluid in two lumps with empty layers between,
+    /// their whole blocks (so none outside its window); the bands of one
+    /// phase write into disjoint particles of either set; and the schedule
+    /// orders exactly the bands that share a particle. Fluid in two lumps with empty layers between,
     /// walls all round, and lattices with one row and with many.
     #[test]
-    fn the_bands_of_a_phase_write_into_disjoint_particles() {
+    fn the_schedule_orders_the_bands_that_share_particles() {
         for (extent, dims) in [
             (Vec3::new(0.5, 0.4, 0.3), Vec3::new(1.0, 0.5, 0.4)),
             (Vec3::new(0.6, 0.04, 0.1), Vec3::new(1.0, 0.05, 0.2)),
@@ -935,6 +951,21 @@ mod tests {
                     }
                 }
             }
+            // Every two bands that share a particle are ordered, the later
+            // waiting for the earlier (so never run at once, and add in
+            // band order), whatever their layers; and the bands come phase
+            // by phase.
+            let schedule = schedule(&bands);
+            for (k, band) in bands.iter().enumerate() {
+                for (j, earlier) in bands[..k].iter().enumerate() {
+                    let shares = (band.fluid.iter().flat_map(|r| r.clone()))
+                        .any(|i| earlier.fluid.iter().any(|r| r.contains(&i)))
+                        || (band.walls.iter().flat_map(|r| r.clone()))
+                            .any(|i| earlier.walls.iter().any(|r| r.contains(&i)));
+                    assert_eq!(schedule.waits_for(k, j), shares, "band {k} and band {j}");
+                }
+            }
+            assert!(bands.windows(2).all(|w| w[0].phase <= w[1].phase));
             assert!(bands.len() > 8, "{} bands", bands.len());
         }
     }

@@ -125,7 +125,9 @@ pub fn floor_raises(deviation: f32, sum: f64, beta: f64) -> bool {
 /// Raises to `rho0` the density of every particle whose kernel sum is below
 /// `beta` and whose density is below `rho0`; returns how many it raised.
 /// The densities are the fluid's stored deviations from rho0
-/// ([`crate::particles::FluidParticles::rho_deviation`]).
+/// ([`crate::particles::FluidParticles::rho_deviation`]). The form for a
+/// whole array; a step floors inside its second half-kick, particle by
+/// particle through [`floor_raises`], with the same result.
 pub fn floor_surface_density(deviation: &mut [f32], sums: &[f64], beta: f64) -> usize {
     deviation
         .par_iter_mut()

@@ -373,6 +373,13 @@ fn drift_velocity(v: &Vec3f, v_pred: &Vec3f) -> Vec3 {
     0.5 * (load_velocity(v) + load_velocity(v_pred))
 }
 
+/// The velocity at the end of a step, v' + dt/2 a_new, from the stored v
+/// and v_pred ([`drift_velocity`]) and the rates at the end; `half` is dt/2.
+#[inline(always)]
+fn end_velocity(v: &Vec3f, v_pred: &Vec3f, rate: &FluidRate, half: f64) -> Vec3 {
+    drift_velocity(v, v_pred) + rate.acc() * half
+}
+
 /// The simulated time and what the run has accumulated: a failed step
 /// restores them as one, and a checkpoint saves them as one.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
@@ -784,7 +791,12 @@ impl Simulation {
     /// particle `i` (once the rates at the end are in).
     #[inline(always)]
     fn end_velocity(&self, i: usize, dt: f64) -> Vec3 {
-        drift_velocity(&self.fluid.vel[i], &self.pred.vel[i]) + self.rates.acc(i) * (0.5 * dt)
+        end_velocity(
+            &self.fluid.vel[i],
+            &self.pred.vel[i],
+            &self.rates.fluid[i],
+            0.5 * dt,
+        )
     }
 
     /// Removes fluid outside the domain or inside the sink; returns how many

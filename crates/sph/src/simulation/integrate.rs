@@ -9,7 +9,9 @@
 //! operations on a particle are the same and in the same order, and the
 //! sums are taken over the same fixed chunks ([`crate::reduce`]).
 
-use super::{Simulation, drift_velocity, elastic_energy_per_mass, predicted_velocity};
+use super::{
+    Simulation, drift_velocity, elastic_energy_per_mass, end_velocity, predicted_velocity,
+};
 use crate::error::SphError;
 use crate::free_surface::floor_raises;
 use crate::particles::Vec3;
@@ -17,6 +19,10 @@ use crate::predicted_state::{load_velocity, store_velocity};
 use crate::reduce::CHUNK;
 use crate::scatter::update_at;
 use rayon::prelude::*;
+
+/// The second half-step's parts: a quarter of the reductions' chunk, so
+/// that 10,000 particles are ten parts, not three.
+const PART: usize = CHUNK / 4;
 
 impl Simulation {
     /// The largest fluid speed and the largest acceleration at the current
@@ -97,50 +103,53 @@ impl Simulation {
         let f = &mut self.fluid;
         let rho0 = f.rho0;
         let (pos, vel, mass) = (&f.pos, &f.vel, &f.mass);
-        // Per chunk: the energy the floor took, the particles it raised,
-        // and the first particle that fails the check.
-        let chunks: Vec<(f64, usize, Option<usize>)> = (f.rho_deviation)
-            .par_chunks_mut(CHUNK)
+        // Per part: the energies the floor took (those not zero, in order),
+        // the particles it raised, and the first particle that fails the
+        // check.
+        let parts: Vec<(Vec<f64>, usize, Option<usize>)> = (f.rho_deviation)
+            .par_chunks_mut(PART)
             .enumerate()
             .map(|(c, deviations)| {
-                let (mut raised, mut bad) = (0, None);
-                let first = c * CHUNK;
-                let taken = (deviations.iter_mut().enumerate())
-                    .map(|(k, d)| {
-                        let i = first + k;
-                        *d = (*d as f64 + rates[i].drho() * half) as f32;
-                        let mut taken = 0.0;
-                        if let Some(beta) = floor
-                            && floor_raises(*d, sums[i], beta)
-                        {
-                            if !clamped[i] {
-                                let rho = rho0 + *d as f64;
-                                taken = mass[i] as f64 * elastic_energy_per_mass(&eos, rho);
-                            }
-                            *d = 0.0;
-                            raised += 1;
-                        }
-                        if bad.is_none() {
-                            let end = drift_velocity(&vel[i], &pred_vel[i]) + rates[i].acc() * half;
-                            let r = (rho0 + *d as f64) / eos.rho0;
-                            if !(finite_end(&pos[i], &end, *d) && r >= lo && r <= hi) {
-                                bad = Some(i);
+                let (mut taken, mut raised, mut bad) = (Vec::new(), 0, None);
+                for (k, d) in deviations.iter_mut().enumerate() {
+                    let i = c * PART + k;
+                    *d = (*d as f64 + rates[i].drho() * half) as f32;
+                    if let Some(beta) = floor
+                        && floor_raises(*d, sums[i], beta)
+                    {
+                        if !clamped[i] {
+                            let rho = rho0 + *d as f64;
+                            let energy = mass[i] as f64 * elastic_energy_per_mass(&eos, rho);
+                            if energy != 0.0 {
+                                taken.push(energy);
                             }
                         }
-                        taken
-                    })
-                    .sum::<f64>();
+                        *d = 0.0;
+                        raised += 1;
+                    }
+                    if bad.is_none() {
+                        let end = end_velocity(&vel[i], &pred_vel[i], &rates[i], half);
+                        let r = (rho0 + *d as f64) / eos.rho0;
+                        if !(finite_end(&pos[i], &end, *d) && r >= lo && r <= hi) {
+                            bad = Some(i);
+                        }
+                    }
+                }
                 (taken, raised, bad)
             })
             .collect();
         if floor.is_some() {
-            let taken: f64 = chunks.iter().map(|c| c.0).sum();
-            let raised: usize = chunks.iter().map(|c| c.1).sum();
+            // Summed chunk by chunk ([`crate::reduce`]): zeros left out
+            // change no sum.
+            let taken: f64 = (parts.chunks(CHUNK / PART))
+                .map(|chunk| chunk.iter().flat_map(|p| &p.0).sum::<f64>())
+                .sum();
+            let raised: usize = parts.iter().map(|p| p.1).sum();
             self.totals.energy.free_surface_floor += taken;
             tracing::trace!(raised, taken, "free-surface density floor");
         }
         self.half_kick_wall_densities(dt);
-        chunks.iter().find_map(|c| c.2)
+        parts.iter().find_map(|p| p.2)
     }
 
     /// Why fluid particle `i` failed the check of [`Simulation::second_half`].
@@ -178,7 +187,7 @@ impl Simulation {
             .into_par_iter()
             .zip((&self.pred.vel, &self.rates.fluid))
             .for_each(|(v, (v_pred, rate))| {
-                *v = store_velocity(&(drift_velocity(v, v_pred) + rate.acc() * half));
+                *v = store_velocity(&end_velocity(v, v_pred, rate, half));
             });
     }
 }
