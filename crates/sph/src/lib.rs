@@ -35,6 +35,7 @@
 //! assert!((sim.mass_now() + sim.mass_outflow() - sim.mass_initial()).abs() < 1e-9);
 //! ```
 
+mod awake_pool;
 mod band_schedule;
 pub mod bed_friction;
 pub mod boundary_model;

@@ -392,8 +392,8 @@ pub fn for_each_neighbour(
     }
 }
 
-/// Marks set from every thread at once: scratch, rebuilt by each use, so a
-/// clone starts empty.
+/// Marks set from every thread at once: scratch, all clear between uses
+/// (each use clears what it set), so a clone starts empty.
 #[derive(Debug, Default)]
 struct Marks(Vec<AtomicBool>);
 
@@ -421,13 +421,15 @@ pub struct NeighbourGrid {
     /// ([`OccupiedCells::forward_block`]; the fluid's pairs are each
     /// evaluated once).
     pub fluid_forward: Vec<ForwardRanges>,
-    /// Per fluid cell: its entry in `fluid_boundary_blocks`, or [`NO_WALLS`]
-    /// when no boundary particle is in its block (most cells, the
-    /// interior's: 4 bytes each instead of a block's 76).
+    /// Per fluid cell: its entry in its chunk's `fluid_boundary_blocks`,
+    /// or [`NO_WALLS`] when no boundary particle is in its block (the
+    /// interior's cells: 4 bytes each instead of a block's 76).
     fluid_boundary_slot: Vec<u32>,
-    /// The boundary ranges of the blocks of the fluid cells that have any,
-    /// in cell order ([`NeighbourGrid::fluid_boundary`]).
-    fluid_boundary_blocks: Vec<CellRanges>,
+    /// Per chunk of [`CELLS_PER_CHUNK`] fluid cells: the boundary ranges of
+    /// the blocks of its cells that have any, in cell order
+    /// ([`NeighbourGrid::fluid_boundary`]). Kept from step to step, so that
+    /// the chunks' lists allocate only when they grow.
+    fluid_boundary_blocks: Vec<Vec<CellRanges>>,
     /// The active boundary particles, ascending.
     pub active_boundary: Vec<u32>,
     /// For each active boundary particle, its entry in `boundary_fluid`.
@@ -448,13 +450,20 @@ pub struct NeighbourGrid {
 /// A fluid cell with no boundary particle in its block.
 const NO_WALLS: u32 = u32::MAX;
 
+/// Boundary cells' marks listed per piece of work.
+const MARKS_PER_CHUNK: usize = 1 << 14;
+
+/// Fluid cells per list of boundary blocks: enough for a list to be worth
+/// its handling, few enough that 10,000 particles are tens of chunks.
+const CELLS_PER_CHUNK: usize = 64;
+
 impl NeighbourGrid {
     /// The boundary ranges of fluid cell `u`'s block (empty for most).
     #[inline]
     pub fn fluid_boundary(&self, u: usize) -> RangeList<'_> {
         match self.fluid_boundary_slot[u] {
             NO_WALLS => RangeList(&[]),
-            k => self.fluid_boundary_blocks[k as usize].list(),
+            k => self.fluid_boundary_blocks[u / CELLS_PER_CHUNK][k as usize].list(),
         }
     }
 
@@ -515,44 +524,54 @@ impl NeighbourGrid {
         self.fluid_boundary_slot.resize(n, NO_WALLS);
         // Boundary cells seen by some fluid cell (each seen up to 27 times):
         // marked as the blocks are built (the same marks in any order),
-        // then listed in order (ascending, each once).
+        // then listed in order (ascending, each once). All clear between
+        // steps: only those set are cleared, once listed (on a DEM, far
+        // fewer than the boundary's cells).
         let seen = &mut self.boundary_cell_seen.0;
-        seen.clear();
         seen.resize_with(bc.cell_count(), || AtomicBool::new(false));
         let seen = &*seen;
-        (&mut self.fluid_forward, &mut self.fluid_boundary_slot)
+        // Each chunk of cells keeps the boundary blocks of its cells that
+        // have walls, in order: found once, where they are found (the
+        // terrain's cells nearly all have walls), and nothing to gather.
+        let chunks = n.div_ceil(CELLS_PER_CHUNK);
+        self.fluid_boundary_blocks.resize_with(chunks, Vec::new);
+        (
+            self.fluid_forward.par_chunks_mut(CELLS_PER_CHUNK),
+            self.fluid_boundary_slot.par_chunks_mut(CELLS_PER_CHUNK),
+            self.fluid_boundary_blocks.par_iter_mut(),
+        )
             .into_par_iter()
             .enumerate()
-            .for_each(|(u, (forward, slot))| {
-                *forward = fc.forward_block(lattice, u);
-                let (boundary, cells) = bc.block_with_cells(lattice, fc.coords(lattice, u));
-                for run in cells.iter() {
-                    seen[run]
-                        .iter()
-                        .for_each(|s| s.store(true, Ordering::Relaxed));
+            .for_each(|(c, (forward, slots, blocks))| {
+                blocks.clear();
+                for (k, (forward, slot)) in forward.iter_mut().zip(slots).enumerate() {
+                    let u = c * CELLS_PER_CHUNK + k;
+                    *forward = fc.forward_block(lattice, u);
+                    let (boundary, cells) = bc.block_with_cells(lattice, fc.coords(lattice, u));
+                    for run in cells.iter() {
+                        seen[run]
+                            .iter()
+                            .for_each(|s| s.store(true, Ordering::Relaxed));
+                    }
+                    *slot = if boundary.len == 0 {
+                        NO_WALLS
+                    } else {
+                        blocks.push(boundary);
+                        blocks.len() as u32 - 1
+                    };
                 }
-                *slot = if boundary.len == 0 { NO_WALLS } else { 0 };
             });
-        // The cells with walls numbered in order, and their blocks found
-        // again (a few per cent of the cells: those next to a wall).
-        let with_walls = self
-            .fluid_boundary_slot
-            .iter_mut()
-            .filter(|s| **s != NO_WALLS);
-        for (k, slot) in with_walls.enumerate() {
-            *slot = k as u32;
-        }
-        let slots = &self.fluid_boundary_slot;
-        self.fluid_boundary_blocks.clear();
-        self.fluid_boundary_blocks.par_extend(
-            (0..n)
-                .into_par_iter()
-                .filter(|&u| slots[u] != NO_WALLS)
-                .map(|u| bc.block(lattice, fc.coords(lattice, u))),
-        );
-        let active: Vec<u32> = (seen.iter().enumerate())
-            .filter_map(|(u, s)| s.load(Ordering::Relaxed).then_some(u as u32))
+        let active: Vec<u32> = (seen.par_chunks(MARKS_PER_CHUNK).enumerate())
+            .flat_map_iter(|(c, marks)| {
+                let first = c * MARKS_PER_CHUNK;
+                (marks.iter().enumerate()).filter_map(move |(k, s)| {
+                    s.load(Ordering::Relaxed).then_some((first + k) as u32)
+                })
+            })
             .collect();
+        active
+            .par_iter()
+            .for_each(|&u| seen[u as usize].store(false, Ordering::Relaxed));
         self.boundary_fluid.clear();
         if self.boundary_blocks {
             active
@@ -718,40 +737,47 @@ pub(crate) mod tests {
     /// particle; the block of every fluid cell holds the fluid around it.
     #[test]
     fn the_active_boundary_is_every_boundary_cell_next_to_fluid() {
-        let support = 0.1;
+        // Small cells: the boundary's marks are several chunks.
+        let support = 0.03;
         let lattice = CellLattice::new(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), support);
-        let walls = pseudo_random_points(4000, 7, Vec3::new(1.0, 1.0, 1.0));
-        let fluid: Vec<Vec3> = pseudo_random_points(300, 8, Vec3::new(0.3, 0.5, 0.2))
-            .into_iter()
-            .map(|p| p + Vec3::new(0.2, 0.1, 0.4))
-            .collect();
+        let walls = pseudo_random_points(40_000, 7, Vec3::new(1.0, 1.0, 1.0));
         let (mut grid, order) = NeighbourGrid::new(lattice, &walls);
+        assert!(grid.boundary_cells.cell_count() > MARKS_PER_CHUNK);
         let walls: Vec<Vec3> = order.iter().map(|&i| walls[i as usize]).collect();
-        let fluid_order = grid.update_fluid(&fluid);
-        let fluid: Vec<Vec3> = fluid_order.iter().map(|&i| fluid[i as usize]).collect();
-        let next_to = |a: [u64; 3], b: [u64; 3]| (0..3).all(|k| a[k].abs_diff(b[k]) <= 1);
-        let expected: Vec<u32> = (0..walls.len())
-            .filter(|&i| {
-                let c = lattice.coords(&walls[i]);
-                fluid.iter().any(|f| next_to(lattice.coords(f), c))
-            })
-            .map(|i| i as u32)
-            .collect();
-        assert!(!expected.is_empty() && expected.len() < walls.len() / 2);
-        assert_eq!(grid.active_boundary, expected);
-        for (i, w) in walls.iter().enumerate() {
-            if fluid
-                .iter()
-                .any(|f| (f - w).norm_squared() < support * support)
-            {
-                assert!(grid.active_boundary.binary_search(&(i as u32)).is_ok());
+        // The same grid twice, the fluid moved away between: the first
+        // step's marks must not stay.
+        for corner in [Vec3::new(0.2, 0.1, 0.4), Vec3::new(0.6, 0.45, 0.1)] {
+            let fluid: Vec<Vec3> = pseudo_random_points(300, 8, Vec3::new(0.3, 0.5, 0.2))
+                .into_iter()
+                .map(|p| p + corner)
+                .collect();
+            let fluid_order = grid.update_fluid(&fluid);
+            let fluid: Vec<Vec3> = fluid_order.iter().map(|&i| fluid[i as usize]).collect();
+            let next_to = |a: [u64; 3], b: [u64; 3]| (0..3).all(|k| a[k].abs_diff(b[k]) <= 1);
+            let fluid_cells: Vec<[u64; 3]> = fluid.iter().map(|f| lattice.coords(f)).collect();
+            let expected: Vec<u32> = (0..walls.len())
+                .filter(|&i| {
+                    let c = lattice.coords(&walls[i]);
+                    fluid_cells.iter().any(|&f| next_to(f, c))
+                })
+                .map(|i| i as u32)
+                .collect();
+            assert!(!expected.is_empty() && expected.len() < walls.len() / 2);
+            assert_eq!(grid.active_boundary, expected);
+            for (i, w) in walls.iter().enumerate() {
+                if fluid
+                    .iter()
+                    .any(|f| (f - w).norm_squared() < support * support)
+                {
+                    assert!(grid.active_boundary.binary_search(&(i as u32)).is_ok());
+                }
             }
-        }
-        // Each active particle's entry lists its own cell's fluid block.
-        for (n, &i) in grid.active_boundary.iter().enumerate() {
-            let k = grid.active_boundary_cell[n] as usize;
-            let u = grid.active_boundary_cells[k] as usize;
-            assert!(grid.boundary_cells.particles(u).contains(&(i as usize)));
+            // Each active particle's entry lists its own cell's fluid block.
+            for (n, &i) in grid.active_boundary.iter().enumerate() {
+                let k = grid.active_boundary_cell[n] as usize;
+                let u = grid.active_boundary_cells[k] as usize;
+                assert!(grid.boundary_cells.particles(u).contains(&(i as usize)));
+            }
         }
     }
 
@@ -790,6 +816,7 @@ pub(crate) mod tests {
             with > 0 && without > with,
             "{with} with walls, {without} without"
         );
-        assert_eq!(grid.fluid_boundary_blocks.len(), with);
+        let kept: usize = grid.fluid_boundary_blocks.iter().map(Vec::len).sum();
+        assert_eq!(kept, with);
     }
 }

@@ -24,6 +24,7 @@
 //!    of it (`StepStart`), its rates are evaluated afresh there, and the
 //!    failing state is kept for output.
 
+use crate::awake_pool::with_pool_awake;
 use crate::bed_friction::{BedFriction, add_bed_friction};
 use crate::boundary_model::{
     BoundaryModel, extrapolated_boundary_density, modified_dynamic_boundary_density,
@@ -533,6 +534,13 @@ impl Simulation {
 
     /// Advances one step, no further than `t_end`.
     pub fn step(&mut self, t_end: f64) -> Result<StepReport, SphError> {
+        // The step's loops are short: the other threads wait for them
+        // awake ([`crate::awake_pool`]).
+        with_pool_awake(|| self.advance(t_end))
+    }
+
+    /// [`Simulation::step`]'s stages.
+    fn advance(&mut self, t_end: f64) -> Result<StepReport, SphError> {
         self.boundary_undo.clear();
         let t = Instant::now();
         let (v_max, a_max) = self.largest_speed_and_acceleration();
