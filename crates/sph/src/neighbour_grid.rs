@@ -14,7 +14,7 @@
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
-use crate::particles::Vec3;
+use crate::particles::{PARALLEL_GATHER_MIN, Vec3};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -137,15 +137,27 @@ impl OccupiedCells {
     /// Calls `f(u0, u1)` for each of the (up to nine) columns of the 3x3x3
     /// block around cell `c` that hold occupied cells `u0..u1`. The three
     /// cells of a column are consecutive keys, and the three columns of one
-    /// x follow each other in key order, so one binary search per x finds the
-    /// first column and short gallops from there the rest.
+    /// x follow each other in key order, so one search per x finds the
+    /// first column and short gallops from there the rest. That search
+    /// starts from `from`, where the last block's searches ended (for
+    /// blocks visited in key order, a few keys on): see [`BlockSearch`].
     #[inline]
-    fn block_columns(&self, lattice: &CellLattice, c: [u64; 3], mut f: impl FnMut(usize, usize)) {
+    fn block_columns(
+        &self,
+        lattice: &CellLattice,
+        c: [u64; 3],
+        from: &mut BlockSearch,
+        mut f: impl FnMut(usize, usize),
+    ) {
         let d = lattice.dims;
         let (z0, z1) = (c[2].saturating_sub(1), (c[2] + 1).min(d[2] - 1));
         let (y0, y1) = (c[1].saturating_sub(1), (c[1] + 1).min(d[1] - 1));
         for x in c[0].saturating_sub(1)..=(c[0] + 1).min(d[0] - 1) {
-            let mut u = self.keys.partition_point(|&k| k < lattice.key([x, y0, z0]));
+            // x - 1, x, x + 1: one start each.
+            let start = &mut from.0[(x + 1 - c[0]) as usize];
+            let first = lattice.key([x, y0, z0]);
+            let mut u = seek(&self.keys, *start, |k| k < first);
+            *start = u;
             for y in y0..=y1 {
                 let lo = lattice.key([x, y, z0]);
                 let hi = lattice.key([x, y, z1]);
@@ -160,14 +172,21 @@ impl OccupiedCells {
 
     /// The particle ranges of this set in the 3x3x3 block around cell `c`.
     pub fn block(&self, lattice: &CellLattice, c: [u64; 3]) -> CellRanges {
-        self.block_with_cells(lattice, c).0
+        self.block_with_cells(lattice, c, &mut BlockSearch::default())
+            .0
     }
 
     /// The particle ranges of this set in the 3x3x3 block around cell `c`,
-    /// and the ranges of occupied cells they are the particles of.
-    pub fn block_with_cells(&self, lattice: &CellLattice, c: [u64; 3]) -> (CellRanges, CellRanges) {
+    /// and the ranges of occupied cells they are the particles of; the
+    /// searches start from `from` and leave it for the next block.
+    pub fn block_with_cells(
+        &self,
+        lattice: &CellLattice,
+        c: [u64; 3],
+        from: &mut BlockSearch,
+    ) -> (CellRanges, CellRanges) {
         let (mut particles, mut cells) = (CellRanges::default(), CellRanges::default());
-        self.block_columns(lattice, c, |u0, u1| {
+        self.block_columns(lattice, c, from, |u0, u1| {
             particles.push(self.starts[u0], self.starts[u1]);
             cells.push(u0 as u32, u1 as u32);
         });
@@ -279,6 +298,26 @@ fn gallop(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
     lo + keys[lo..hi].partition_point(|&k| before(k))
 }
 
+/// Where the last block's searches in a set's keys ended, one per x of the
+/// block: blocks visited in key order start from there instead of
+/// searching all the keys (a DEM's boundary has 10^5 and more occupied
+/// cells). Any start gives the same block; a start past the answer costs
+/// a search of the keys before it.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BlockSearch([usize; 3]);
+
+/// The first index from which `before` is false in sorted `keys`, found
+/// from `from` on (galloping) when the answer is there, else by a binary
+/// search of the keys before it.
+fn seek(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
+    let from = from.min(keys.len());
+    if from > 0 && !before(keys[from - 1]) {
+        keys[..from].partition_point(|&k| before(k))
+    } else {
+        gallop(keys, from, before)
+    }
+}
+
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
 /// old index `order[i]`) and the occupied cells of the sorted set.
 pub fn sort_by_cell(lattice: &CellLattice, pos: &[Vec3]) -> (Vec<u32>, OccupiedCells) {
@@ -321,7 +360,15 @@ fn sort_packed(
         .zip(pos.par_iter())
         .enumerate()
         .for_each(|(i, (k, p))| *k = key(p) << 32 | i as u64);
-    packed.par_sort_unstable();
+    // Short sets on one thread: at 10k, rayon's sort took 0.043 s per 600
+    // steps on two threads, std's stable sort 0.028 s on one (it merges
+    // the runs a re-sort finds; the keys are unique, so any sort gives the
+    // same order).
+    if packed.len() < PARALLEL_GATHER_MIN {
+        packed.sort();
+    } else {
+        packed.par_sort_unstable();
+    }
     // The low half is the index.
     (order.par_iter_mut())
         .zip(packed.par_iter())
@@ -544,10 +591,12 @@ impl NeighbourGrid {
             .enumerate()
             .for_each(|(c, (forward, slots, blocks))| {
                 blocks.clear();
+                let mut from = BlockSearch::default();
                 for (k, (forward, slot)) in forward.iter_mut().zip(slots).enumerate() {
                     let u = c * CELLS_PER_CHUNK + k;
                     *forward = fc.forward_block(lattice, u);
-                    let (boundary, cells) = bc.block_with_cells(lattice, fc.coords(lattice, u));
+                    let (boundary, cells) =
+                        bc.block_with_cells(lattice, fc.coords(lattice, u), &mut from);
                     for run in cells.iter() {
                         seen[run]
                             .iter()
@@ -579,16 +628,52 @@ impl NeighbourGrid {
                 .map(|&u| fc.block(lattice, bc.coords(lattice, u as usize)))
                 .collect_into_vec(&mut self.boundary_fluid);
         }
-        self.active_boundary.clear();
-        self.active_boundary_cell.clear();
-        // Whole cells at a time (10^5 walls a step on Malpasset at 10 m).
-        for (k, &u) in active.iter().enumerate() {
-            let walls = bc.particles(u as usize);
-            let len = walls.len();
-            (self.active_boundary).extend(walls.start as u32..walls.end as u32);
-            (self.active_boundary_cell).extend(std::iter::repeat_n(k as u32, len));
-        }
+        self.list_active_boundary(&active);
         self.active_boundary_cells = active;
+    }
+
+    /// The walls of the `active` boundary cells into `active_boundary`, each
+    /// with its entry in `active_boundary_cell`: whole cells at a time, in
+    /// groups of cells written in parallel (10^5 walls a step on Malpasset
+    /// at 10 m).
+    fn list_active_boundary(&mut self, active: &[u32]) {
+        const GROUP: usize = 256;
+        let bc = &self.boundary_cells;
+        let mut total = 0;
+        let firsts: Vec<usize> = (active.iter())
+            .map(|&u| {
+                let first = total;
+                total += bc.particles(u as usize).len();
+                first
+            })
+            .collect();
+        self.active_boundary.resize(total, 0);
+        self.active_boundary_cell.resize(total, 0);
+        let (mut walls, mut cells) = (
+            &mut self.active_boundary[..],
+            &mut self.active_boundary_cell[..],
+        );
+        let mut groups = Vec::with_capacity(active.len().div_ceil(GROUP));
+        for g in (0..active.len()).step_by(GROUP) {
+            let len = firsts.get(g + GROUP).copied().unwrap_or(total) - firsts[g];
+            let (w, rest) = std::mem::take(&mut walls).split_at_mut(len);
+            walls = rest;
+            let (c, rest) = std::mem::take(&mut cells).split_at_mut(len);
+            cells = rest;
+            groups.push((g, w, c));
+        }
+        groups.into_par_iter().for_each(|(g, walls, cells)| {
+            let mut at = 0;
+            for (k, &u) in active.iter().enumerate().skip(g).take(GROUP) {
+                let range = bc.particles(u as usize);
+                let len = range.len();
+                for (w, i) in walls[at..at + len].iter_mut().zip(range) {
+                    *w = i as u32;
+                }
+                cells[at..at + len].fill(k as u32);
+                at += len;
+            }
+        });
     }
 }
 
@@ -597,21 +682,25 @@ pub(crate) mod tests {
     use super::*;
 
     #[test]
-    fn gallop_agrees_with_a_binary_search_from_any_start() {
+    fn gallop_and_seek_agree_with_a_binary_search() {
         // Sorted, with runs of equal keys and gaps.
         let mut keys: Vec<u64> = (0..300u64).map(|i| i * i % 1000 / 3).collect();
         keys.sort();
         for target in [0, 1, 5, 77, 150, 332, 333, 400] {
             let expected = keys.partition_point(|&k| k < target);
-            for from in 0..=expected {
-                assert_eq!(
-                    gallop(&keys, from, |k| k < target),
-                    expected,
-                    "{target} from {from}"
-                );
+            // gallop from any start up to the answer; seek from any start,
+            // past the answer and past the end too.
+            for from in 0..=keys.len() + 2 {
+                let sought = seek(&keys, from, |k| k < target);
+                assert_eq!(sought, expected, "seek {target} from {from}");
+                if from <= expected {
+                    let galloped = gallop(&keys, from, |k| k < target);
+                    assert_eq!(galloped, expected, "gallop {target} from {from}");
+                }
             }
         }
         assert_eq!(gallop(&[], 0, |k| k < 3), 0);
+        assert_eq!(seek(&[], 5, |k| k < 3), 0);
     }
 
     /// `n` pseudo-random points (a deterministic LCG from `seed`) in the box
