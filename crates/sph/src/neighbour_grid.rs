@@ -14,7 +14,7 @@
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
-use crate::particles::{PARALLEL_GATHER_MIN, Vec3};
+use crate::particles::Vec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -318,6 +318,12 @@ fn seek(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
     }
 }
 
+/// Below this many particles the cell sort is std's stable sort on one
+/// thread: at 10k, rayon's sort took 0.043 s per 600 steps on two threads,
+/// std's 0.028 s on one (it merges the runs a re-sort finds); its scratch
+/// (half the keys) stays small.
+const PARALLEL_SORT_MIN: usize = 1 << 15;
+
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
 /// old index `order[i]`) and the occupied cells of the sorted set.
 pub fn sort_by_cell(lattice: &CellLattice, pos: &[Vec3]) -> (Vec<u32>, OccupiedCells) {
@@ -360,11 +366,8 @@ fn sort_packed(
         .zip(pos.par_iter())
         .enumerate()
         .for_each(|(i, (k, p))| *k = key(p) << 32 | i as u64);
-    // Short sets on one thread: at 10k, rayon's sort took 0.043 s per 600
-    // steps on two threads, std's stable sort 0.028 s on one (it merges
-    // the runs a re-sort finds; the keys are unique, so any sort gives the
-    // same order).
-    if packed.len() < PARALLEL_GATHER_MIN {
+    // The keys are unique, so any sort gives the same order.
+    if packed.len() < PARALLEL_SORT_MIN {
         packed.sort();
     } else {
         packed.par_sort_unstable();
