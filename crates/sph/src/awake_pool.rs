@@ -18,7 +18,10 @@
 //! is taken before any of the step's jobs leaves the caller: the thread
 //! that takes it is not inside one of them. The caller itself (and a
 //! spinner) may pick it up while waiting for work it handed out: marked
-//! in [`AWAKE`], they let it go at once.
+//! in [`AWAKE`], they let it go at once. A spinner may also take a job
+//! that runs a whole step of its own (several simulations stepped from one
+//! parallel loop): that step runs alone, as inside any other
+//! `with_pool_awake`, and the first step's end waits until that job is done.
 //!
 //! Which thread runs which piece of work changes nothing in the results
 //! (the solver's sums do not depend on it, [`crate::reduce`]); only the
@@ -112,6 +115,9 @@ mod tests {
     fn steps_return_to_their_callers_and_the_spinner_stops() {
         let step = || {
             let caller = rayon::current_thread_index();
+            // A step may run inside a spinner (it took this job from the
+            // outer loop below): the mark is then set before and after.
+            let awake_before = AWAKE.get();
             let squares: u64 = with_pool_awake(|| {
                 (0..20_000u32)
                     .into_par_iter()
@@ -121,7 +127,7 @@ mod tests {
             });
             assert_eq!(squares, (0..20_000u64).map(|i| i * i).sum::<u64>());
             assert_eq!(rayon::current_thread_index(), caller);
-            assert!(!AWAKE.get());
+            assert_eq!(AWAKE.get(), awake_before);
         };
         for threads in [2, 4] {
             pool(threads).install(|| {
