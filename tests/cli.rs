@@ -446,6 +446,64 @@ fn bench_prints_one_json_object_with_its_measurements() {
     assert!(err.contains("--particles 10"), "{err}");
 }
 
+/// `dambreak bench --scaling --json` times one thread against two on two
+/// copies of the scene and finds them in the same state at the end (the
+/// solver's results do not depend on the thread count); it needs two
+/// threads or more, and --block-steps needs --scaling.
+#[test]
+fn bench_scaling_compares_one_thread_with_two_on_the_same_states() {
+    let o = common::dambreak(&[
+        "bench",
+        "--particles",
+        "2000",
+        "--steps",
+        "7",
+        "--warmup-steps",
+        "1",
+        "--threads",
+        "2",
+        "--scaling",
+        "--block-steps",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["identical"], true, "{v}");
+    assert_eq!(v["steps"], 7);
+    assert_eq!(v["block_steps"], 2);
+    assert_eq!(v["one_thread"]["threads"], 1);
+    assert_eq!(v["threaded"]["threads"], 2);
+    // The same steps on both sides: the same interactions per particle-step.
+    let per_step = |side: &str| {
+        v[side]["interactions_per_s"].as_f64().unwrap()
+            / v[side]["particle_steps_per_s"].as_f64().unwrap()
+    };
+    assert!(
+        (per_step("one_thread") / per_step("threaded") - 1.0).abs() < 1e-9,
+        "{v}"
+    );
+    let e = |k: &str| v[k].as_f64().unwrap();
+    assert!(
+        e("efficiency") > 0.0 && e("efficiency_min") <= e("efficiency_median"),
+        "{v}"
+    );
+    assert!(e("efficiency_median") <= e("efficiency_max"), "{v}");
+    let (code, err) = stderr_of(&[
+        "bench",
+        "--particles",
+        "2000",
+        "--scaling",
+        "--threads",
+        "1",
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--threads 1"), "{err}");
+    let (code, err) = stderr_of(&["bench", "--block-steps", "3"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--scaling"), "{err}");
+}
+
 /// SIGINT or SIGTERM stops a run at the next step boundary: exit code 130,
 /// a frame of the state reached, and the summary with status "interrupted".
 #[cfg(unix)]

@@ -13,6 +13,9 @@
 //! as `summary.json` counts them), bytes per particle (the process's peak
 //! resident set over the fluid particles, so the boundary's memory counts
 //! against it), the thread count and h/dx.
+//!
+//! `--scaling` ([`scaling`]) times one thread against several on two copies
+//! of the scene, block by block in alternation, for the parallel efficiency.
 
 use crate::run::{StageSeconds, peak_rss_bytes};
 use crate::scene;
@@ -94,25 +97,56 @@ fn case_text(dx: f64, h_over_dx: f64) -> String {
     )
 }
 
+/// The benchmark's scene, checked and built, ready to step.
+struct Scene {
+    sim: Simulation,
+    particles: usize,
+    boundary_particles: usize,
+    dx: f64,
+}
+
+impl Scene {
+    fn build(opts: &BenchOptions) -> Result<Self, String> {
+        if opts.particles < 100 {
+            return Err(format!(
+                "--particles {}: expected at least 100",
+                opts.particles
+            ));
+        }
+        if opts.steps == 0 {
+            return Err("--steps 0: expected at least 1".into());
+        }
+        let dx = spacing_for(opts.particles);
+        let name = Path::new("<bench>");
+        let case =
+            Case::from_ron(&case_text(dx, opts.h_over_dx), name).map_err(|e| e.to_string())?;
+        case.validate(name).map_err(|e| e.to_string())?;
+        let built = scene::build(&case, name)?;
+        let (particles, boundary_particles) = (built.fluid.len(), built.boundary.len());
+        let sim = built.into_simulation().map_err(|e| e.to_string())?;
+        Ok(Self {
+            sim,
+            particles,
+            boundary_particles,
+            dx,
+        })
+    }
+}
+
+fn step(sim: &mut Simulation) -> Result<(), String> {
+    sim.step(f64::INFINITY)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
 /// Builds the scene and times `opts.steps` steps after `opts.warmup_steps`.
 pub fn bench(opts: &BenchOptions) -> Result<BenchReport, String> {
-    if opts.particles < 100 {
-        return Err(format!(
-            "--particles {}: expected at least 100",
-            opts.particles
-        ));
-    }
-    if opts.steps == 0 {
-        return Err("--steps 0: expected at least 1".into());
-    }
-    let dx = spacing_for(opts.particles);
-    let name = Path::new("<bench>");
-    let case = Case::from_ron(&case_text(dx, opts.h_over_dx), name).map_err(|e| e.to_string())?;
-    case.validate(name).map_err(|e| e.to_string())?;
-    let built = scene::build(&case, name)?;
-    let (particles, boundary_particles) = (built.fluid.len(), built.boundary.len());
-    let mut sim = built.into_simulation().map_err(|e| e.to_string())?;
-    let step = |sim: &mut Simulation| sim.step(f64::INFINITY).map_err(|e| e.to_string());
+    let Scene {
+        mut sim,
+        particles,
+        boundary_particles,
+        dx,
+    } = Scene::build(opts)?;
     for _ in 0..opts.warmup_steps {
         step(&mut sim)?;
     }
@@ -149,6 +183,176 @@ pub fn bench(opts: &BenchOptions) -> Result<BenchReport, String> {
             Duration::ZERO,
         ),
     })
+}
+
+/// One side of `dambreak bench --scaling`.
+#[derive(Debug, Serialize)]
+pub struct SideRates {
+    pub threads: usize,
+    /// Wall time of this side's timed blocks, summed \[s\].
+    pub wall_s: f64,
+    pub particle_steps_per_s: f64,
+    pub interactions_per_s: f64,
+    /// Wall time of each stage over this side's timed steps \[s\].
+    pub stage_seconds: StageSeconds,
+}
+
+/// `dambreak bench --scaling`: one thread against `threads` on the same
+/// scene, timed block by block in alternation (`--json` prints it as one
+/// object).
+#[derive(Debug, Serialize)]
+pub struct ScalingReport {
+    pub particles: usize,
+    /// Timed steps on each side.
+    pub steps: u64,
+    pub warmup_steps: u64,
+    pub block_steps: u64,
+    pub h_over_dx: f64,
+    pub one_thread: SideRates,
+    pub threaded: SideRates,
+    /// The threaded rate over `threads` x the one-thread rate, from the
+    /// summed wall times.
+    pub efficiency: f64,
+    /// The same ratio for each pair of neighbouring blocks: median, lowest
+    /// and highest.
+    pub efficiency_median: f64,
+    pub efficiency_min: f64,
+    pub efficiency_max: f64,
+    /// Whether the two copies ended in the same state bit for bit (the
+    /// solver's results do not depend on the thread count).
+    pub identical: bool,
+}
+
+/// Times the scene on one thread and on `threads`, on two copies of it in
+/// their own pools, alternating blocks of `block_steps` steps (one side
+/// first in even pairs, the other in odd ones).
+///
+/// Why not two runs one after the other: this machine is shared, and its
+/// speed moves by tens of percent from one minute to the next (another
+/// guest on the host), so two separate runs measure the host as much as
+/// the threads. Blocks a fraction of a second apart see the same host.
+pub fn scaling(
+    opts: &BenchOptions,
+    threads: usize,
+    block_steps: u64,
+) -> Result<ScalingReport, String> {
+    if threads < 2 {
+        return Err(format!(
+            "--threads {threads}: --scaling compares one thread with at least 2"
+        ));
+    }
+    if block_steps == 0 {
+        return Err("--block-steps 0: expected at least 1".into());
+    }
+    let pool = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| format!("a pool of {n} threads: {e}"))
+    };
+    let pools = [pool(1)?, pool(threads)?];
+    let mut sides = [Scene::build(opts)?, Scene::build(opts)?];
+    for (pool, side) in pools.iter().zip(&mut sides) {
+        pool.install(|| (0..opts.warmup_steps).try_for_each(|_| step(&mut side.sim)))?;
+    }
+    let interactions_before = sides.each_ref().map(|s| s.sim.interactions());
+    let times_before = sides.each_ref().map(|s| s.sim.stage_times());
+    let mut wall = [0.0f64; 2];
+    let mut particle_steps = [0u64; 2];
+    let mut pair_efficiency = Vec::new();
+    let mut done = 0;
+    while done < opts.steps {
+        let n = block_steps.min(opts.steps - done);
+        let mut block = [0.0f64; 2];
+        let order = if (done / block_steps) % 2 == 0 {
+            [0, 1]
+        } else {
+            [1, 0]
+        };
+        for k in order {
+            let sim = &mut sides[k].sim;
+            let (seconds, count) = pools[k].install(|| {
+                let started = Instant::now();
+                let mut count = 0u64;
+                for _ in 0..n {
+                    count += sim.fluid().len() as u64;
+                    step(sim)?;
+                }
+                Ok::<_, String>((started.elapsed().as_secs_f64(), count))
+            })?;
+            block[k] = seconds;
+            wall[k] += seconds;
+            particle_steps[k] += count;
+        }
+        pair_efficiency.push(block[0] / (threads as f64 * block[1]));
+        done += n;
+    }
+    pair_efficiency.sort_by(f64::total_cmp);
+    let side = |k: usize, threads: usize| {
+        let interactions = sides[k].sim.interactions() - interactions_before[k];
+        SideRates {
+            threads,
+            wall_s: wall[k],
+            particle_steps_per_s: particle_steps[k] as f64 / wall[k],
+            interactions_per_s: interactions as f64 / wall[k],
+            stage_seconds: StageSeconds::new(
+                &sides[k].sim.stage_times().since(&times_before[k]),
+                Duration::ZERO,
+                Duration::ZERO,
+            ),
+        }
+    };
+    let (a, b) = (sides[0].sim.fluid(), sides[1].sim.fluid());
+    let identical = a.pos == b.pos && a.vel == b.vel && a.rho_deviation == b.rho_deviation;
+    Ok(ScalingReport {
+        particles: sides[0].particles,
+        steps: opts.steps,
+        warmup_steps: opts.warmup_steps,
+        block_steps,
+        h_over_dx: opts.h_over_dx,
+        one_thread: side(0, 1),
+        threaded: side(1, threads),
+        efficiency: wall[0] / (threads as f64 * wall[1]),
+        efficiency_median: pair_efficiency[pair_efficiency.len() / 2],
+        efficiency_min: pair_efficiency[0],
+        efficiency_max: pair_efficiency[pair_efficiency.len() - 1],
+        identical,
+    })
+}
+
+impl ScalingReport {
+    /// The human-readable report.
+    pub fn text(&self) -> String {
+        let (one, many) = (&self.one_thread, &self.threaded);
+        format!(
+            "dambreak bench --scaling: 3D dam break, {} fluid particles, h/dx = {}, 1 thread against {}, {} steps each (after {} warm-up) in alternating blocks of {}\n\
+             1 thread: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
+             {} threads: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
+             parallel efficiency {:.3} (per pair of blocks: median {:.3}, {:.3} to {:.3}); the two copies' states {}",
+            self.particles,
+            self.h_over_dx,
+            many.threads,
+            self.steps,
+            self.warmup_steps,
+            self.block_steps,
+            one.particle_steps_per_s,
+            one.interactions_per_s,
+            one.wall_s,
+            many.threads,
+            many.particle_steps_per_s,
+            many.interactions_per_s,
+            many.wall_s,
+            self.efficiency,
+            self.efficiency_median,
+            self.efficiency_min,
+            self.efficiency_max,
+            if self.identical {
+                "bit for bit the same"
+            } else {
+                "DIFFER"
+            },
+        )
+    }
 }
 
 impl BenchReport {

@@ -106,7 +106,54 @@ enum Command {
         /// Print one JSON object on stdout instead of the text report.
         #[arg(long)]
         json: bool,
+        /// Compare one thread with --threads (default all cores): two copies
+        /// of the scene in their own pools, timed in alternating blocks of
+        /// steps, so that the shared machine's changes of speed hit both
+        /// alike. Reports the parallel efficiency and checks that the two
+        /// copies end bit for bit the same (exit 1 if not).
+        #[arg(long)]
+        scaling: bool,
+        /// With --scaling: steps per block.
+        #[arg(long, default_value_t = 20, requires = "scaling")]
+        block_steps: u64,
     },
+}
+
+/// `dambreak bench --scaling`: prints the report; exit 1 if the two
+/// copies' states differ.
+fn bench_scaling(
+    opts: &bench::BenchOptions,
+    threads: Option<usize>,
+    block_steps: u64,
+    json: bool,
+) -> ExitCode {
+    let threads = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(2, std::num::NonZeroUsize::get)
+    });
+    match bench::scaling(opts, threads, block_steps) {
+        Ok(report) => {
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string(&report).expect("the report serialises")
+                );
+            } else {
+                println!("{}", report.text());
+            }
+            if report.identical {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!(
+                    "error: dambreak bench --scaling: the one-thread and the {threads}-thread copies ended in different states"
+                );
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("error: dambreak bench --scaling: {e}");
+            ExitCode::from(2)
+        }
+    }
 }
 
 /// Sizes the global thread pool; `None` leaves rayon's default (all cores).
@@ -270,16 +317,21 @@ fn main() -> ExitCode {
             threads,
             h_over_dx,
             json,
+            scaling,
+            block_steps,
         } => {
-            if let Err(code) = set_threads(threads) {
-                return code;
-            }
             let opts = bench::BenchOptions {
                 particles,
                 steps,
                 warmup_steps,
                 h_over_dx,
             };
+            if scaling {
+                return bench_scaling(&opts, threads, block_steps, json);
+            }
+            if let Err(code) = set_threads(threads) {
+                return code;
+            }
             match on_pool(|| bench::bench(&opts)) {
                 Ok(report) if json => {
                     println!(
