@@ -176,12 +176,40 @@ pub fn fluid_rates<K: SmoothingKernel>(
     terms: &MomentumTerms,
     out: FluidRatesOut<'_>,
 ) -> FluidRatesReport {
+    fluid_rates_planned(&BandPlan::new(sets.grid), sets, diffusion, terms, out)
+}
+
+/// [`fluid_rates`] over bands planned before, from the same grid as
+/// `sets.grid` (so that the plan can be made while other work runs: the
+/// simulation makes it beside the re-sort's gathers).
+pub fn fluid_rates_planned<K: SmoothingKernel>(
+    plan: &BandPlan,
+    sets: &PairSets<'_, K>,
+    diffusion: Option<&DensityDiffusion>,
+    terms: &MomentumTerms,
+    out: FluidRatesOut<'_>,
+) -> FluidRatesReport {
     // Dispatched once per pass, so that the pair loop has no branch on them.
     match (diffusion, out.surface_sums.is_some()) {
-        (Some(d), false) => fluid_rates_with::<K, false>(sets, Some(d), terms, out),
-        (None, false) => fluid_rates_with::<K, false>(sets, None, terms, out),
-        (Some(d), true) => fluid_rates_with::<K, true>(sets, Some(d), terms, out),
-        (None, true) => fluid_rates_with::<K, true>(sets, None, terms, out),
+        (Some(d), false) => fluid_rates_with::<K, false>(plan, sets, Some(d), terms, out),
+        (None, false) => fluid_rates_with::<K, false>(plan, sets, None, terms, out),
+        (Some(d), true) => fluid_rates_with::<K, true>(plan, sets, Some(d), terms, out),
+        (None, true) => fluid_rates_with::<K, true>(plan, sets, None, terms, out),
+    }
+}
+
+/// The fluid pass's bands of cells and the order they run in, from the grid
+/// alone (`plan_bands`, `schedule`).
+pub struct BandPlan {
+    bands: Vec<Band>,
+    schedule: Schedule,
+}
+
+impl BandPlan {
+    pub fn new(grid: &NeighbourGrid) -> Self {
+        let bands = plan_bands(grid);
+        let schedule = schedule(&bands);
+        Self { bands, schedule }
     }
 }
 
@@ -189,6 +217,7 @@ pub fn fluid_rates<K: SmoothingKernel>(
 /// volumes (`FluidRatesOut::surface_sums`).
 #[inline(always)]
 fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
+    plan: &BandPlan,
     sets: &PairSets<'_, K>,
     diffusion: Option<&DensityDiffusion>,
     terms: &MomentumTerms,
@@ -219,8 +248,7 @@ fn fluid_rates_with<K: SmoothingKernel, const VOLUME: bool>(
     } else {
         -Vec3::z()
     };
-    let bands = plan_bands(sets.grid);
-    let schedule = schedule(&bands);
+    let BandPlan { bands, schedule } = plan;
     let workers = Workers::new();
     let (fluid, walls) = (Shared::new(sums), Shared::new(drho_boundary));
     let volumes = Shared::new(surface_sums);

@@ -150,15 +150,34 @@ impl FluidParticles {
         }
     }
 
-    /// Reorders every array by `order` (new index i takes old index order[i]),
-    /// through `buffer`, at least as long as the fluid and free at the time
-    /// (the caller's, reused step after step, so that reordering allocates
-    /// nothing).
-    pub(crate) fn permute(&mut self, order: &[u32], buffer: &mut [u64]) {
-        gather_through(&mut self.id, order, buffer);
-        permute_pairs_in_place(&mut self.pos, &mut self.vel, order, buffer);
-        gather_through(&mut self.rho_deviation, order, buffer);
-        gather_through(&mut self.mass, order, buffer);
+    /// Reorders every array by `order` (new index i takes old index order[i]):
+    /// the positions and velocities in place, one bit of `marks` per
+    /// particle marking those done, and beside them (on another thread where
+    /// the pool has one: the in-place reordering is serial) the other arrays
+    /// through `buffer`, after which `also(buffer)` runs there, for the
+    /// caller's own arrays. `buffer` and `marks` are free at the time and at
+    /// least as long as the fluid and a 32nd of it (the caller's, reused
+    /// step after step, so that reordering allocates nothing). Returns what
+    /// `also` returns.
+    pub(crate) fn permute<R: Send>(
+        &mut self,
+        order: &[u32],
+        buffer: &mut [u64],
+        marks: &mut [u32],
+        also: impl FnOnce(&mut [u64]) -> R + Send,
+    ) -> R {
+        let (pos, vel) = (&mut self.pos, &mut self.vel);
+        let (id, rho, mass) = (&mut self.id, &mut self.rho_deviation, &mut self.mass);
+        let (_, also) = rayon::join(
+            || permute_pairs_in_place(pos, vel, order, marks),
+            || {
+                gather_through(id, order, buffer);
+                gather_through(rho, order, buffer);
+                gather_through(mass, order, buffer);
+                also(buffer)
+            },
+        );
+        also
     }
 
     /// Moves every particle of `other` to the end.
@@ -217,7 +236,7 @@ fn gather_into<T: Send>(out: &mut [T], order: &[u32], value: impl Fn(usize) -> T
 }
 
 /// Reorders `a` and `b` together by `order` (as [`gather_through`]) in
-/// place, cycle by cycle, with one bit per element of `buffer` to mark
+/// place, cycle by cycle, with one bit per element of `marks` to mark
 /// those done: the vectors (24 and 12 bytes) need no array of their own.
 /// One thread, but each element is moved once, and the cycles of a re-sort
 /// are short (particles move little between two sorts).
@@ -225,23 +244,23 @@ fn permute_pairs_in_place<A: Copy, B: Copy>(
     a: &mut [A],
     b: &mut [B],
     order: &[u32],
-    buffer: &mut [u64],
+    marks: &mut [u32],
 ) {
     let n = a.len();
     debug_assert!(
         b.len() == n && order.len() == n,
         "one order for both arrays"
     );
-    let done = &mut buffer[..n.div_ceil(64)];
+    let done = &mut marks[..n.div_ceil(32)];
     done.fill(0);
     for start in 0..n {
-        if done[start / 64] >> (start % 64) & 1 == 1 {
+        if done[start / 32] >> (start % 32) & 1 == 1 {
             continue;
         }
         let held = (a[start], b[start]);
         let mut k = start;
         loop {
-            done[k / 64] |= 1 << (k % 64);
+            done[k / 32] |= 1 << (k % 32);
             let from = order[k] as usize;
             if from == start {
                 (a[k], b[k]) = held;
@@ -387,7 +406,7 @@ mod tests {
                 .collect();
             let mut v = vectors.clone();
             let mut w = values.clone();
-            permute_pairs_in_place(&mut v, &mut w, &order, &mut buffer);
+            permute_pairs_in_place(&mut v, &mut w, &order, &mut vec![u32::MAX; n / 32 + 1]);
             assert!(
                 (v.iter().zip(&w).zip(&order))
                     .all(|((x, y), &i)| *x == vectors[i as usize] && *y == values[i as usize]),

@@ -138,20 +138,20 @@ pub struct Predicted {
 
 impl Predicted {
     /// The fluid's arrays as scratch for the re-sort (between the re-sort
-    /// and the prediction nothing reads them), each at least `n` long: the
-    /// densities and P / rho^2 as u64 (the sort's keys, then the gathers'
-    /// buffer), the velocities as u32 (the permutation).
-    pub fn scratch(&mut self, n: usize) -> (&mut [u64], &mut [u32]) {
+    /// and the prediction nothing reads them): the densities and P / rho^2
+    /// as `n` u64 (the sort's keys, then the gathers' buffer), and the
+    /// velocities as u32, the first `n` for the permutation and the rest
+    /// (`2 n`) for marks ([`crate::particles::FluidParticles::permute`]).
+    pub fn scratch(&mut self, n: usize) -> (&mut [u64], &mut [u32], &mut [u32]) {
         if self.fluid.len() < n {
             self.fluid.resize(n, PredictedDensity::default());
         }
         if self.vel.len() < n {
             self.vel.resize(n, Vec3f::zeros());
         }
-        (
-            bytemuck::cast_slice_mut(&mut self.fluid[..]),
-            bytemuck::cast_slice_mut(&mut self.vel[..]),
-        )
+        let words: &mut [u32] = bytemuck::cast_slice_mut(&mut self.vel[..n]);
+        let (order, marks) = words.split_at_mut(n);
+        (bytemuck::cast_slice_mut(&mut self.fluid[..n]), order, marks)
     }
 }
 
@@ -194,13 +194,15 @@ mod tests {
         }
     }
 
-    /// The scratch covers the fluid, whatever the array held before.
+    /// The scratch covers the fluid, whatever the array held before: a
+    /// buffer and a permutation as long as it, and marks for a bit each.
     #[test]
     fn the_scratch_is_as_long_as_asked() {
         let mut p = Predicted::default();
-        let lengths = |(a, b): (&mut [u64], &mut [u32])| (a.len(), b.len());
-        // The velocities hold three u32 each.
-        assert_eq!(lengths(p.scratch(7)), (7, 21));
-        assert_eq!(lengths(p.scratch(3)), (7, 21));
+        let lengths = |(a, b, c): (&mut [u64], &mut [u32], &mut [u32])| (a.len(), b.len(), c.len());
+        // The velocities hold three u32 each: one for the permutation.
+        assert_eq!(lengths(p.scratch(7)), (7, 7, 14));
+        assert_eq!(lengths(p.scratch(3)), (3, 3, 6));
+        assert_eq!(lengths(p.scratch(0)), (0, 0, 0));
     }
 }

@@ -33,7 +33,7 @@ use crate::density_diffusion::DensityDiffusion;
 use crate::domain::{Domain, Sink, Solid};
 use crate::equation_of_state::Tait;
 use crate::error::SphError;
-use crate::fluid_rates::{FluidRate, FluidRatesOut, SurfaceSums, fluid_rates};
+use crate::fluid_rates::{BandPlan, FluidRate, FluidRatesOut, SurfaceSums, fluid_rates_planned};
 use crate::interaction::{PairSets, SetView};
 use crate::kernel::{CubicSpline, KernelKind, SmoothingKernel, WendlandC2};
 use crate::momentum::{ForcePower, MomentumTerms, Tension};
@@ -402,6 +402,9 @@ pub struct Simulation {
     solid: Option<Arc<dyn Solid>>,
     sink: Option<Arc<dyn Sink>>,
     grid: NeighbourGrid,
+    /// The fluid pass's bands for the grid as it is, made by
+    /// `neighbour_grid` and taken by the next evaluation of the rates.
+    band_plan: Option<BandPlan>,
     rates: Rates,
     pred: Predicted,
     /// Power of the pressure and viscous forces on the fluid at the last evaluation.
@@ -498,6 +501,7 @@ impl Simulation {
             solid,
             sink: None,
             grid,
+            band_plan: None,
             pred: Predicted::default(),
             force_power: ForcePower::default(),
             volume_sums: Vec::new(),
@@ -883,19 +887,30 @@ impl Simulation {
         // reordering, and its velocities' the permutation, so that these
         // allocate nothing.
         let n = self.fluid.len();
-        let (buffer, order) = self.pred.scratch(n);
-        let order = &mut order[..n];
-        self.grid
-            .update_fluid_in(&self.fluid.pos, &mut buffer[..n], order);
-        self.fluid.permute(order, buffer);
-        gather_records_through(&mut self.rates.fluid, order, buffer);
-        // Only within a step (`StepStart`); empty otherwise.
-        if !self.start.rho.is_empty() {
-            gather_through(&mut self.start.rho, order, buffer);
-        }
-        if !self.volume_sums.is_empty() {
-            gather_through(&mut self.volume_sums, order, buffer);
-        }
+        let (buffer, order, marks) = self.pred.scratch(n);
+        self.grid.update_fluid_in(&self.fluid.pos, buffer, order);
+        let grid = &self.grid;
+        let (rates, start_rho) = (&mut self.rates.fluid, &mut self.start.rho);
+        let volume_sums = &mut self.volume_sums;
+        // The fluid pass's bands come from the grid alone: planned here,
+        // beside the reordering, on whichever thread is free of it.
+        let plan = self.fluid.permute(order, buffer, marks, |buffer| {
+            let (plan, ()) = rayon::join(
+                || BandPlan::new(grid),
+                || {
+                    gather_records_through(rates, order, buffer);
+                    // Only within a step (`StepStart`); empty otherwise.
+                    if !start_rho.is_empty() {
+                        gather_through(start_rho, order, buffer);
+                    }
+                    if !volume_sums.is_empty() {
+                        gather_through(volume_sums, order, buffer);
+                    }
+                },
+            );
+            plan
+        });
+        self.band_plan = Some(plan);
         self.times.neighbour_grid += t.elapsed();
     }
 
@@ -1031,7 +1046,10 @@ impl Simulation {
             drho_boundary: &mut rates.drho_boundary,
             surface_sums: wants_sums.then_some(&mut self.surface_sums),
         };
-        let mut found = fluid_rates(&sets, diffusion.as_ref(), &terms, out);
+        // Planned with the grid it was evaluated on (`neighbour_grid`
+        // always comes first).
+        let plan = (self.band_plan.take()).unwrap_or_else(|| BandPlan::new(&self.grid));
+        let mut found = fluid_rates_planned(&plan, &sets, diffusion.as_ref(), &terms, out);
         if p.free_surface_floor.is_some() {
             let volumes = self.surface_sums.iter().map(|s| s.0[SurfaceSums::VOLUME]);
             self.volume_sums.clear();
