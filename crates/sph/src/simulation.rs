@@ -341,6 +341,16 @@ impl BoundaryUndo {
         if self.kept.len() < words {
             self.kept.resize(words, 0);
         }
+        if self.walls.is_empty() {
+            // The step's first call: none is kept yet, so no test (a list
+            // with a wall twice would keep it twice, the same density).
+            self.walls.extend_from_slice(changing);
+            self.rho.extend(changing.iter().map(|&w| rho[w as usize]));
+            for &w in changing {
+                self.kept[w as usize / 64] |= 1 << (w % 64);
+            }
+            return;
+        }
         for &w in changing {
             let (word, bit) = (&mut self.kept[w as usize / 64], 1 << (w % 64));
             if *word & bit == 0 {
