@@ -318,10 +318,10 @@ fn seek(keys: &[u64], from: usize, before: impl Fn(u64) -> bool) -> usize {
     }
 }
 
-/// Below this many particles the cell sort is std's stable sort on one
-/// thread: at 10k, rayon's sort took 0.043 s per 600 steps on two threads,
-/// std's 0.028 s on one (it merges the runs a re-sort finds); its scratch
-/// (half the keys) stays small.
+/// Below this many particles the cell sort is std's stable sort, of the two
+/// halves side by side ([`sort_in_halves`]): at 10k, rayon's sort took
+/// 0.043 s per 600 steps on two threads, std's 0.028 s on one (it merges
+/// the runs a re-sort finds); its scratch (half the keys) stays small.
 const PARALLEL_SORT_MIN: usize = 1 << 15;
 
 /// Sorts a particle set by cell. Returns the permutation (new index i holds
@@ -368,7 +368,7 @@ fn sort_packed(
         .for_each(|(i, (k, p))| *k = key(p) << 32 | i as u64);
     // The keys are unique, so any sort gives the same order.
     if packed.len() < PARALLEL_SORT_MIN {
-        packed.sort();
+        sort_in_halves(packed);
     } else {
         packed.par_sort_unstable();
     }
@@ -377,6 +377,40 @@ fn sort_packed(
         .zip(packed.par_iter())
         .for_each(|(o, &k)| *o = k as u32);
     occupied_cells(packed.iter().map(|&k| k >> 32))
+}
+
+/// Sorts distinct `keys` as two halves side by side (std's stable sort, which
+/// merges the runs a re-sort finds), then merges where they overlap: after
+/// a re-sort the halves meet in a few keys, so that merge is short.
+fn sort_in_halves(keys: &mut [u64]) {
+    let mid = keys.len() / 2;
+    if mid == 0 {
+        return;
+    }
+    let (left, right) = keys.split_at_mut(mid);
+    rayon::join(|| left.sort(), || right.sort());
+    // left[..from] lie below all of the right half, right[to..] above all
+    // of the left: only left[from..] and right[..to] are out of place.
+    let from = left.partition_point(|&k| k < right[0]);
+    let to = right.partition_point(|&k| k < left[mid - 1]);
+    if from == mid {
+        return;
+    }
+    let (a, b) = (&left[from..], &right[..to]);
+    let mut merged = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if a[i] < b[j] {
+            merged.push(a[i]);
+            i += 1;
+        } else {
+            merged.push(b[j]);
+            j += 1;
+        }
+    }
+    merged.extend_from_slice(&a[i..]);
+    merged.extend_from_slice(&b[j..]);
+    keys[from..mid + to].copy_from_slice(&merged);
 }
 
 /// The sort of a lattice whose keys need 64 bits: (key, index) pairs of 16
@@ -683,6 +717,38 @@ impl NeighbourGrid {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    /// Two sorted halves merged where they overlap are the whole sort: keys
+    /// in order, reversed, nearly sorted (a re-sort) and scattered, of odd
+    /// and even lengths, on a pool of two threads.
+    #[test]
+    fn sorting_in_halves_is_sorting() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for n in [0u64, 1, 2, 3, 10, 1001, 4096] {
+            let ascending: Vec<u64> = (0..n).map(|i| 3 * i + 7).collect();
+            let reversed: Vec<u64> = ascending.iter().rev().copied().collect();
+            let mut nearly = ascending.clone();
+            for i in (1..nearly.len()).step_by(5) {
+                nearly.swap(i - 1, i);
+            }
+            // Swaps across the middle too.
+            if n > 4 {
+                let mid = n as usize / 2;
+                nearly.swap(mid - 2, mid + 1);
+            }
+            let scattered: Vec<u64> = (0..n).map(|i| (i * 7919 + 13) % 100_003).collect();
+            for keys in [ascending, reversed, nearly, scattered] {
+                let mut expected = keys.clone();
+                expected.sort_unstable();
+                let mut got = keys.clone();
+                pool.install(|| sort_in_halves(&mut got));
+                assert_eq!(got, expected, "{n} keys from {keys:?}");
+            }
+        }
+    }
 
     #[test]
     fn gallop_and_seek_agree_with_a_binary_search() {
