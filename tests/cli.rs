@@ -489,6 +489,7 @@ fn bench_scaling_compares_one_thread_with_two_on_the_same_states() {
         "{v}"
     );
     assert!(e("efficiency_median") <= e("efficiency_max"), "{v}");
+    assert!(e("host_efficiency_median") > 0.0, "{v}");
     let (code, err) = stderr_of(&[
         "bench",
         "--particles",

@@ -218,6 +218,12 @@ pub struct ScalingReport {
     pub efficiency_median: f64,
     pub efficiency_min: f64,
     pub efficiency_max: f64,
+    /// The machine's own efficiency beside each pair of blocks (median):
+    /// `threads` threads each doing a fixed piece of arithmetic (no memory
+    /// traffic, nothing shared) against one thread doing one piece, right
+    /// after the pair. Below 1 where the host does not give this guest
+    /// `threads` whole cores at the time: then no code can reach 1.
+    pub host_efficiency_median: f64,
     /// Whether the two copies ended in the same state bit for bit (the
     /// solver's results do not depend on the thread count).
     pub identical: bool,
@@ -259,7 +265,7 @@ pub fn scaling(
     let times_before = sides.each_ref().map(|s| s.sim.stage_times());
     let mut wall = [0.0f64; 2];
     let mut particle_steps = [0u64; 2];
-    let mut pair_efficiency = Vec::new();
+    let (mut pair_efficiency, mut pair_host) = (vec![], vec![]);
     let mut done = 0;
     while done < opts.steps {
         let n = block_steps.min(opts.steps - done);
@@ -285,9 +291,13 @@ pub fn scaling(
             particle_steps[k] += count;
         }
         pair_efficiency.push(block[0] / (threads as f64 * block[1]));
+        pair_host.push(host_efficiency(&pools, order));
         done += n;
     }
-    pair_efficiency.sort_by(f64::total_cmp);
+    for v in [&mut pair_efficiency, &mut pair_host] {
+        v.sort_by(f64::total_cmp);
+    }
+    let median = |v: &[f64]| v[v.len() / 2];
     let side = |k: usize, threads: usize| {
         let interactions = sides[k].sim.interactions() - interactions_before[k];
         SideRates {
@@ -313,11 +323,42 @@ pub fn scaling(
         one_thread: side(0, 1),
         threaded: side(1, threads),
         efficiency: wall[0] / (threads as f64 * wall[1]),
-        efficiency_median: pair_efficiency[pair_efficiency.len() / 2],
+        efficiency_median: median(&pair_efficiency),
         efficiency_min: pair_efficiency[0],
         efficiency_max: pair_efficiency[pair_efficiency.len() - 1],
+        host_efficiency_median: median(&pair_host),
         identical,
     })
+}
+
+/// Rounds of [`arithmetic`] per thread in [`host_efficiency`]: about 4 ms
+/// here, long beside a sleeping worker's wake-up, short beside a block.
+const HOST_ROUNDS: u64 = 750_000;
+
+/// The machine's efficiency now: one piece of [`arithmetic`] on each
+/// thread of the second pool at once, against one on the first pool's
+/// thread (in `order`, as the blocks).
+fn host_efficiency(pools: &[rayon::ThreadPool; 2], order: [usize; 2]) -> f64 {
+    let mut seconds = [0.0; 2];
+    for k in order {
+        let started = Instant::now();
+        pools[k].broadcast(|_| std::hint::black_box(arithmetic(HOST_ROUNDS)));
+        seconds[k] = started.elapsed().as_secs_f64();
+    }
+    seconds[0] / seconds[1]
+}
+
+/// Independent multiply-adds in registers: a core's arithmetic alone, with
+/// no memory traffic and nothing shared between threads.
+fn arithmetic(rounds: u64) -> f64 {
+    let mut acc = [1.0f64; 32];
+    let (a, b) = (std::hint::black_box(0.999_999), std::hint::black_box(1e-7));
+    for _ in 0..rounds {
+        for x in &mut acc {
+            *x = x.mul_add(a, b);
+        }
+    }
+    acc.iter().sum()
 }
 
 impl ScalingReport {
@@ -328,7 +369,8 @@ impl ScalingReport {
             "dambreak bench --scaling: 3D dam break, {} fluid particles, h/dx = {}, 1 thread against {}, {} steps each (after {} warm-up) in alternating blocks of {}\n\
              1 thread: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
              {} threads: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
-             parallel efficiency {:.3} (per pair of blocks: median {:.3}, {:.3} to {:.3}); the two copies' states {}",
+             parallel efficiency {:.3} (per pair of blocks: median {:.3}, {:.3} to {:.3}); the two copies' states {}\n\
+             the machine beside each pair of blocks: {} threads of arithmetic at {:.3} of one (median)",
             self.particles,
             self.h_over_dx,
             many.threads,
@@ -351,6 +393,8 @@ impl ScalingReport {
             } else {
                 "DIFFER"
             },
+            many.threads,
+            self.host_efficiency_median,
         )
     }
 }
