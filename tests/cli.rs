@@ -490,6 +490,9 @@ fn bench_scaling_compares_one_thread_with_two_on_the_same_states() {
     );
     assert!(e("efficiency_median") <= e("efficiency_max"), "{v}");
     assert!(e("host_efficiency_median") > 0.0, "{v}");
+    assert!(e("round_trip_ns_median") > 0.0, "{v}");
+    // Four pairs of blocks for 7 steps in blocks of 2.
+    assert_eq!(v["pairs"].as_array().map(Vec::len), Some(4), "{v}");
     let (code, err) = stderr_of(&[
         "bench",
         "--particles",

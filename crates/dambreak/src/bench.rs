@@ -23,6 +23,7 @@ use dambreak_io::case::Case;
 use dambreak_sph::Simulation;
 use serde::Serialize;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// Tank interior and water column \[m\].
@@ -224,9 +225,25 @@ pub struct ScalingReport {
     /// after the pair. Below 1 where the host does not give this guest
     /// `threads` whole cores at the time: then no code can reach 1.
     pub host_efficiency_median: f64,
+    /// A cache line's round trip between two threads of the threaded pool
+    /// beside each pair of blocks (median) \[ns\]: the host moves this
+    /// guest's cores about, and the trip runs from about 50 ns (two cores
+    /// sharing a cache) to several times that.
+    pub round_trip_ns_median: f64,
+    /// Each pair of blocks in time order: its efficiency, the machine's
+    /// arithmetic efficiency and the round trip beside it.
+    pub pairs: Vec<PairTiming>,
     /// Whether the two copies ended in the same state bit for bit (the
     /// solver's results do not depend on the thread count).
     pub identical: bool,
+}
+
+/// One pair of blocks of [`scaling`].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PairTiming {
+    pub efficiency: f64,
+    pub host_efficiency: f64,
+    pub round_trip_ns: f64,
 }
 
 /// Times the scene on one thread and on `threads`, on two copies of it in
@@ -265,7 +282,7 @@ pub fn scaling(
     let times_before = sides.each_ref().map(|s| s.sim.stage_times());
     let mut wall = [0.0f64; 2];
     let mut particle_steps = [0u64; 2];
-    let (mut pair_efficiency, mut pair_host) = (vec![], vec![]);
+    let mut pairs = Vec::new();
     let mut done = 0;
     while done < opts.steps {
         let n = block_steps.min(opts.steps - done);
@@ -290,14 +307,20 @@ pub fn scaling(
             wall[k] += seconds;
             particle_steps[k] += count;
         }
-        pair_efficiency.push(block[0] / (threads as f64 * block[1]));
-        pair_host.push(host_efficiency(&pools, order));
+        pairs.push(PairTiming {
+            efficiency: block[0] / (threads as f64 * block[1]),
+            host_efficiency: host_efficiency(&pools, order),
+            round_trip_ns: round_trip_ns(&pools[1]),
+        });
         done += n;
     }
-    for v in [&mut pair_efficiency, &mut pair_host] {
+    let sorted = |f: fn(&PairTiming) -> f64| {
+        let mut v: Vec<f64> = pairs.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
-    }
-    let median = |v: &[f64]| v[v.len() / 2];
+        v
+    };
+    let pair_efficiency = sorted(|p| p.efficiency);
+    let median = |f: fn(&PairTiming) -> f64| sorted(f)[pairs.len() / 2];
     let side = |k: usize, threads: usize| {
         let interactions = sides[k].sim.interactions() - interactions_before[k];
         SideRates {
@@ -323,10 +346,12 @@ pub fn scaling(
         one_thread: side(0, 1),
         threaded: side(1, threads),
         efficiency: wall[0] / (threads as f64 * wall[1]),
-        efficiency_median: median(&pair_efficiency),
+        efficiency_median: median(|p| p.efficiency),
         efficiency_min: pair_efficiency[0],
         efficiency_max: pair_efficiency[pair_efficiency.len() - 1],
-        host_efficiency_median: median(&pair_host),
+        host_efficiency_median: median(|p| p.host_efficiency),
+        round_trip_ns_median: median(|p| p.round_trip_ns),
+        pairs,
         identical,
     })
 }
@@ -346,6 +371,39 @@ fn host_efficiency(pools: &[rayon::ThreadPool; 2], order: [usize; 2]) -> f64 {
         seconds[k] = started.elapsed().as_secs_f64();
     }
     seconds[0] / seconds[1]
+}
+
+/// Round trips of one cache line between the first two threads of `pool`
+/// \[ns each\], after one untimed trip (the other thread may be waking).
+fn round_trip_ns(pool: &rayon::ThreadPool) -> f64 {
+    const TRIPS: u64 = 20_000;
+    let line = AtomicU64::new(0);
+    let trip = |i: u64, mine: u64| {
+        while line.load(Ordering::Acquire) != 2 * i + mine {
+            std::hint::spin_loop();
+        }
+    };
+    let timed = pool.broadcast(|ctx| {
+        let mut started = Instant::now();
+        for i in 0..=TRIPS {
+            match ctx.index() {
+                0 => {
+                    if i == 1 {
+                        started = Instant::now();
+                    }
+                    line.store(2 * i + 1, Ordering::Release);
+                    trip(i, 2);
+                }
+                1 => {
+                    trip(i, 1);
+                    line.store(2 * i + 2, Ordering::Release);
+                }
+                _ => break,
+            }
+        }
+        started.elapsed().as_secs_f64()
+    });
+    timed[0] * 1e9 / TRIPS as f64
 }
 
 /// Independent multiply-adds in registers: a core's arithmetic alone, with
@@ -370,7 +428,7 @@ impl ScalingReport {
              1 thread: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
              {} threads: {:.3e} particle-steps/s, {:.3e} interactions/s ({:.2} s)\n\
              parallel efficiency {:.3} (per pair of blocks: median {:.3}, {:.3} to {:.3}); the two copies' states {}\n\
-             the machine beside each pair of blocks: {} threads of arithmetic at {:.3} of one (median)",
+             the machine beside each pair of blocks: {} threads of arithmetic at {:.3} of one, a cache line's round trip between two threads {:.0} ns (medians)",
             self.particles,
             self.h_over_dx,
             many.threads,
@@ -395,6 +453,7 @@ impl ScalingReport {
             },
             many.threads,
             self.host_efficiency_median,
+            self.round_trip_ns_median,
         )
     }
 }
