@@ -415,6 +415,9 @@ pub struct Simulation {
     /// The fluid pass's bands for the grid as it is, made by
     /// `neighbour_grid` and taken by the next evaluation of the rates.
     band_plan: Option<BandPlan>,
+    /// The fluid's largest speed and acceleration as the last step left
+    /// it, for the next step's time step (None when not known).
+    extremes: Option<(f64, f64)>,
     rates: Rates,
     pred: Predicted,
     /// Power of the pressure and viscous forces on the fluid at the last evaluation.
@@ -512,6 +515,7 @@ impl Simulation {
             sink: None,
             grid,
             band_plan: None,
+            extremes: None,
             pred: Predicted::default(),
             force_power: ForcePower::default(),
             volume_sums: Vec::new(),
@@ -557,7 +561,9 @@ impl Simulation {
     fn advance(&mut self, t_end: f64) -> Result<StepReport, SphError> {
         self.boundary_undo.clear();
         let t = Instant::now();
-        let (v_max, a_max) = self.largest_speed_and_acceleration();
+        // Found by the last step's kick, unless something came between.
+        let (v_max, a_max) =
+            (self.extremes.take()).unwrap_or_else(|| self.largest_speed_and_acceleration());
         self.follow_flow(v_max);
         self.times.diagnostics += t.elapsed();
         let t = Instant::now();
@@ -628,7 +634,7 @@ impl Simulation {
             return Err(self.return_to_step_start(dt, e, true));
         }
         let t = Instant::now();
-        self.kick_velocities(dt);
+        self.extremes = Some(self.kick_velocities(dt));
         self.times.integrate += t.elapsed();
         // Empty between steps (its allocation is kept for the next).
         self.start.rho.clear();

@@ -13,9 +13,10 @@ use super::{
     Simulation, drift_velocity, elastic_energy_per_mass, end_velocity, predicted_velocity,
 };
 use crate::error::SphError;
+use crate::fluid_rates::FluidRate;
 use crate::free_surface::floor_raises;
 use crate::particles::Vec3;
-use crate::predicted_state::{load_velocity, store_velocity};
+use crate::predicted_state::{Vec3f, load_velocity, store_velocity};
 use crate::reduce::CHUNK;
 use crate::scatter::update_at;
 use rayon::prelude::*;
@@ -32,8 +33,8 @@ impl Simulation {
         let (vel, rates) = (&self.fluid.vel, &self.rates.fluid);
         (vel, rates)
             .into_par_iter()
-            .map(|(v, rate)| (load_velocity(v).norm(), rate.acc().norm()))
-            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
+            .map(|(v, rate)| speed_and_acceleration(v, rate))
+            .reduce(|| (0.0, 0.0), larger)
     }
 
     /// The step's first half, one pass over the fluid: each density kept
@@ -180,16 +181,31 @@ impl Simulation {
     }
 
     /// The step's end: every velocity to v' + dt/2 a_new, once the step has
-    /// been found healthy.
-    pub(super) fn kick_velocities(&mut self, dt: f64) {
+    /// been found healthy. Returns the next step's
+    /// [`Simulation::largest_speed_and_acceleration`], found in the same pass
+    /// (the state does not change between the two).
+    pub(super) fn kick_velocities(&mut self, dt: f64) -> (f64, f64) {
         let half = 0.5 * dt;
         (&mut self.fluid.vel)
             .into_par_iter()
             .zip((&self.pred.vel, &self.rates.fluid))
-            .for_each(|(v, (v_pred, rate))| {
+            .map(|(v, (v_pred, rate))| {
                 *v = store_velocity(&end_velocity(v, v_pred, rate, half));
-            });
+                speed_and_acceleration(v, rate)
+            })
+            .reduce(|| (0.0, 0.0), larger)
     }
+}
+
+/// A particle's speed and acceleration, for the time step.
+#[inline(always)]
+fn speed_and_acceleration(v: &Vec3f, rate: &FluidRate) -> (f64, f64) {
+    (load_velocity(v).norm(), rate.acc().norm())
+}
+
+/// The larger of each (max does not depend on the order it is taken in).
+fn larger(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0.max(b.0), a.1.max(b.1))
 }
 
 /// A particle's end is finite: its position, the velocity `end` as it

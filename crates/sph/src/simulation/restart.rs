@@ -166,6 +166,7 @@ impl Simulation {
             self.params.eos = Tait::new(eos.rho0, c, eos.gamma);
         }
         self.failed = None;
+        self.extremes = None;
         // The fluid was saved in cell order for its positions: this re-sort
         // is the identity and only rebuilds the grid (and the active boundary).
         self.neighbour_grid();
