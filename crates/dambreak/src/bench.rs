@@ -336,7 +336,8 @@ pub fn scaling(
         }
     };
     let (a, b) = (sides[0].sim.fluid(), sides[1].sim.fluid());
-    let identical = a.pos == b.pos && a.vel == b.vel && a.rho_deviation == b.rho_deviation;
+    let identical =
+        a.id == b.id && a.pos == b.pos && a.vel == b.vel && a.rho_deviation == b.rho_deviation;
     Ok(ScalingReport {
         particles: sides[0].particles,
         steps: opts.steps,
