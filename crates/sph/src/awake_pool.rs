@@ -23,6 +23,17 @@
 //! parallel loop): that step runs alone, as inside any other
 //! `with_pool_awake`, and the first step's end waits until that job is done.
 //!
+//! The same holds for a thread that waits inside a step for work it handed
+//! out: rayon's own wait (at the end of a `join` or a `scope`) sleeps after
+//! a few dozen yields, and the wake-up (a futex, and on a virtual machine
+//! a halted vCPU the host must start again) took 20-50 us here. At 10,000
+//! particles a step had 1.7 such sleeps (`perf record -e
+//! sched:sched_switch`: at the fluid pass's end, in the cell sort's two
+//! halves and in the reordering's join), against 2.4 ms steps. So the
+//! step's own joins are [`join`] and the fluid pass waits for its bands
+//! through [`wait_awake`]: within a step the waiting thread keeps running
+//! the pool's work as it appears and spins in between, as the spinner does.
+//!
 //! Which thread runs which piece of work changes nothing in the results
 //! (the solver's sums do not depend on it, [`crate::reduce`]); only the
 //! time does.
@@ -61,7 +72,50 @@ pub(crate) fn with_pool_awake<R: Send>(work: impl FnOnce() -> R + Send) -> R {
 
 /// Runs the pool's work as it appears until `done`.
 fn look_for_work(done: &AtomicBool) {
-    while !done.load(Ordering::Acquire) {
+    run_work_until(|| done.load(Ordering::Acquire));
+}
+
+/// Within a step ([`with_pool_awake`]), runs the pool's work as it appears
+/// until `done()`; elsewhere returns at once (the caller's own wait, a
+/// rayon scope's, then waits as rayon does).
+pub(crate) fn wait_awake(done: impl Fn() -> bool) {
+    if AWAKE.get() {
+        run_work_until(done);
+    }
+}
+
+/// [`rayon::join`], but within a step the thread that finishes `a` waits
+/// for `b` awake ([`wait_awake`]) rather than asleep.
+pub(crate) fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    if !AWAKE.get() {
+        return rayon::join(a, b);
+    }
+    let b_done = AtomicBool::new(false);
+    rayon::join(
+        || {
+            let ra = a();
+            // `b` still queued here is run by this loop (it is the newest
+            // job this thread has); stolen, it is waited for.
+            run_work_until(|| b_done.load(Ordering::Acquire));
+            ra
+        },
+        || {
+            // Set however `b` ends: a panic too, which the join then
+            // passes on.
+            let _done = SetOnDrop(&b_done);
+            b()
+        },
+    )
+}
+
+fn run_work_until(done: impl Fn() -> bool) {
+    while !done() {
         if rayon::yield_now() != Some(rayon::Yield::Executed) {
             // A pause between looks, so the queues' cache lines are not
             // hammered while the caller works alone.
@@ -141,6 +195,41 @@ mod tests {
                 });
             });
         }
+    }
+
+    /// Within a step, `join` gives both sides' results whether the other
+    /// side was stolen or not (a few thousand joins, nested and beside
+    /// parallel loops), and a panic on either side reaches the caller
+    /// without leaving it waiting.
+    #[test]
+    fn joins_within_a_step_return_both_sides_and_pass_panics_on() {
+        let squares = |n: u64| (0..n).into_par_iter().map(|i| i * i).sum::<u64>();
+        let expected = |n: u64| (0..n).map(|i| i * i).sum::<u64>();
+        for threads in [1, 2, 4] {
+            pool(threads).install(|| {
+                with_pool_awake(|| {
+                    for n in 0..2_000u64 {
+                        let (a, (b, c)) = join(|| squares(n), || join(|| n + 1, || squares(2 * n)));
+                        assert_eq!((a, b, c), (expected(n), n + 1, expected(2 * n)));
+                    }
+                });
+                for side in [0, 1] {
+                    let caught = std::panic::catch_unwind(|| {
+                        with_pool_awake(|| {
+                            join(
+                                || assert_ne!(side, 0, "a fails"),
+                                || assert_ne!(side, 1, "b fails"),
+                            )
+                        })
+                    });
+                    assert!(caught.is_err());
+                    assert!(!AWAKE.get());
+                }
+                assert_eq!(with_pool_awake(|| join(|| 6, || 7)), (6, 7));
+            });
+        }
+        // Outside a step, a plain join.
+        assert_eq!(join(|| 1, || 2), (1, 2));
     }
 
     #[test]

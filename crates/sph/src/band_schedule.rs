@@ -17,10 +17,11 @@
 //! [`Shared`] hands the jobs their disjoint parts of one output array;
 //! the schedule is what makes them disjoint.
 
+use crate::awake_pool::wait_awake;
 use rayon::Scope;
 use std::marker::PhantomData;
 use std::ops::Range;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 
 /// Which jobs wait for which (see the module's text).
 pub(crate) struct Schedule {
@@ -62,18 +63,27 @@ impl Schedule {
     /// returned, on rayon's pool; returns when all have.
     pub(crate) fn run(&self, job: impl Fn(usize) + Sync) {
         let left: Vec<AtomicU32> = self.waits.iter().map(|&n| AtomicU32::new(n)).collect();
+        let (finished, failed) = (AtomicUsize::new(0), AtomicBool::new(false));
         let run = Run {
             schedule: self,
             left: &left,
+            finished: &finished,
+            failed: &failed,
             job: &job,
         };
+        let jobs = self.waits.len();
         rayon::scope(|s| {
             // Pushed last to first, so that the calling thread, which pops
             // its newest job first, starts with job 0.
-            for i in (0..self.waits.len()).rev().filter(|&i| self.waits[i] == 0) {
+            for i in (0..jobs).rev().filter(|&i| self.waits[i] == 0) {
                 let run = &run;
                 s.spawn(move |s| run.from(i, s));
             }
+            // Within a step, the jobs are waited for awake (the scope's
+            // own wait sleeps: `crate::awake_pool`).
+            wait_awake(|| {
+                finished.load(Ordering::Acquire) == jobs || failed.load(Ordering::Relaxed)
+            });
         });
     }
 }
@@ -82,6 +92,11 @@ impl Schedule {
 struct Run<'a, F> {
     schedule: &'a Schedule,
     left: &'a [AtomicU32],
+    /// How many jobs have returned.
+    finished: &'a AtomicUsize,
+    /// A job panicked (the jobs after it never run: the scope passes the
+    /// panic on once those running are done).
+    failed: &'a AtomicBool,
     job: &'a F,
 }
 
@@ -90,7 +105,10 @@ impl<'a, F: Fn(usize) + Sync> Run<'a, F> {
     /// this thread at once (no hand-over), the others spawned for any.
     fn from(&'a self, mut i: usize, s: &Scope<'a>) {
         loop {
+            let unwinding = SetOnDrop(self.failed);
             (self.job)(i);
+            std::mem::forget(unwinding);
+            self.finished.fetch_add(1, Ordering::Release);
             let mut next = None;
             for &k in &self.schedule.successors[i] {
                 // AcqRel: job i's writes are seen by job k, and so are those
@@ -108,6 +126,15 @@ impl<'a, F: Fn(usize) + Sync> Run<'a, F> {
                 None => return,
             }
         }
+    }
+}
+
+/// Sets its flag when dropped: dropped only while a job unwinds.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
     }
 }
 
@@ -156,6 +183,7 @@ impl<'a, T> Shared<'a, T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::awake_pool::with_pool_awake;
     use std::sync::Mutex;
 
     /// Jobs that append to shared lists run in an order that keeps every
@@ -177,11 +205,13 @@ mod tests {
             .num_threads(4)
             .build()
             .unwrap();
-        for _ in 0..20 {
+        // Half the runs within a step, where the caller waits for the jobs
+        // awake (`crate::awake_pool`).
+        for run in 0..20 {
             let mut lists = vec![Vec::new(); 18];
             let shared = Shared::new(&mut lists);
             let ran = Mutex::new(vec![0; jobs]);
-            pool.install(|| {
+            let all = || {
                 schedule.run(|i| {
                     ran.lock().unwrap()[i] += 1;
                     for l in lists_of(i) {
@@ -190,12 +220,47 @@ mod tests {
                         list.push(i);
                     }
                 })
+            };
+            pool.install(|| match run % 2 {
+                0 => all(),
+                _ => with_pool_awake(all),
             });
             assert!(ran.into_inner().unwrap().iter().all(|&n| n == 1));
             for list in &lists {
                 assert!(list.windows(2).all(|w| w[0] < w[1]), "{list:?}");
             }
             assert_eq!(lists.iter().map(Vec::len).sum::<usize>(), 2 * jobs);
+        }
+    }
+
+    /// A job that panics, within a step or not, passes its panic on to the
+    /// caller of `run` (which does not wait for the jobs after it, which
+    /// never start), and the pool goes on working.
+    #[test]
+    fn a_panicking_job_reaches_the_caller() {
+        let schedule = Schedule::new(50, |i, earlier| earlier.extend(i.checked_sub(2)));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        for awake in [false, true] {
+            let ran = AtomicUsize::new(0);
+            let all = || {
+                schedule.run(|i| {
+                    ran.fetch_add(1, Ordering::Relaxed);
+                    assert_ne!(i, 20, "job 20 fails");
+                })
+            };
+            let caught = pool.install(|| {
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match awake {
+                    false => all(),
+                    true => with_pool_awake(all),
+                }))
+            });
+            assert!(caught.is_err());
+            // Jobs 22, 24, ... wait for 20.
+            assert!(ran.load(Ordering::Relaxed) < 50);
+            pool.install(|| schedule.run(|_| ()));
         }
     }
 

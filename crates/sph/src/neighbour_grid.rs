@@ -14,6 +14,7 @@
 //! thread scheduling: the sort key is unique (cell, original index), so the
 //! same input gives the same order.
 
+use crate::awake_pool;
 use crate::particles::Vec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -388,7 +389,7 @@ fn sort_in_halves(keys: &mut [u64]) {
         return;
     }
     let (left, right) = keys.split_at_mut(mid);
-    rayon::join(|| left.sort(), || right.sort());
+    awake_pool::join(|| left.sort(), || right.sort());
     // left[..from] lie below all of the right half, right[to..] above all
     // of the left: only left[from..] and right[..to] are out of place.
     let from = left.partition_point(|&k| k < right[0]);

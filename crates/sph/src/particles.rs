@@ -7,6 +7,7 @@
 //! instead of 68. The arithmetic stays f64; what the rounding costs is in
 //! [`crate::predicted_state`] and the README (Performance).
 
+use crate::awake_pool;
 use crate::predicted_state::{Vec3f, load_velocity, store_velocity};
 use nalgebra::Vector3;
 
@@ -168,7 +169,7 @@ impl FluidParticles {
     ) -> R {
         let (pos, vel) = (&mut self.pos, &mut self.vel);
         let (id, rho, mass) = (&mut self.id, &mut self.rho_deviation, &mut self.mass);
-        let (_, also) = rayon::join(
+        let (_, also) = awake_pool::join(
             || permute_pairs_in_place(pos, vel, order, marks),
             || {
                 gather_through(id, order, buffer);

@@ -24,7 +24,7 @@
 //!    of it (`StepStart`), its rates are evaluated afresh there, and the
 //!    failing state is kept for output.
 
-use crate::awake_pool::with_pool_awake;
+use crate::awake_pool::{self, with_pool_awake};
 use crate::bed_friction::{BedFriction, add_bed_friction};
 use crate::boundary_model::{
     BoundaryModel, extrapolated_boundary_density, modified_dynamic_boundary_density,
@@ -911,7 +911,7 @@ impl Simulation {
         // The fluid pass's bands come from the grid alone: planned here,
         // beside the reordering, on whichever thread is free of it.
         let plan = self.fluid.permute(order, buffer, marks, |buffer| {
-            let (plan, ()) = rayon::join(
+            let (plan, ()) = awake_pool::join(
                 || BandPlan::new(grid),
                 || {
                     gather_records_through(rates, order, buffer);
