@@ -199,8 +199,8 @@ mod tests {
 
     /// Within a step, `join` gives both sides' results whether the other
     /// side was stolen or not (a few thousand joins, nested and beside
-    /// parallel loops), and a panic on either side reaches the caller
-    /// without leaving it waiting.
+    /// parallel loops, and in steps run from a parallel loop), and a panic
+    /// on either side reaches the caller without leaving it waiting.
     #[test]
     fn joins_within_a_step_return_both_sides_and_pass_panics_on() {
         let squares = |n: u64| (0..n).into_par_iter().map(|i| i * i).sum::<u64>();
@@ -226,6 +226,16 @@ mod tests {
                     assert!(!AWAKE.get());
                 }
                 assert_eq!(with_pool_awake(|| join(|| 6, || 7)), (6, 7));
+                // Steps with joins run from a parallel loop (a spinner may
+                // take one and run it whole): each ends with its own sums.
+                (0..16u64).into_par_iter().for_each(|k| {
+                    with_pool_awake(|| {
+                        for n in 0..200 {
+                            let (a, b) = join(|| squares(n + k), || squares(n));
+                            assert_eq!((a, b), (expected(n + k), expected(n)));
+                        }
+                    })
+                });
             });
         }
         // Outside a step, a plain join.
