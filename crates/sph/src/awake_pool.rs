@@ -142,7 +142,8 @@ impl Drop for Mark {
     }
 }
 
-struct SetOnDrop<'a>(&'a AtomicBool);
+/// Sets its flag when dropped, however the scope it lives in ends.
+pub(crate) struct SetOnDrop<'a>(pub(crate) &'a AtomicBool);
 
 impl Drop for SetOnDrop<'_> {
     fn drop(&mut self) {

@@ -17,7 +17,7 @@
 //! [`Shared`] hands the jobs their disjoint parts of one output array;
 //! the schedule is what makes them disjoint.
 
-use crate::awake_pool::wait_awake;
+use crate::awake_pool::{SetOnDrop, wait_awake};
 use rayon::Scope;
 use std::marker::PhantomData;
 use std::ops::Range;
@@ -105,6 +105,7 @@ impl<'a, F: Fn(usize) + Sync> Run<'a, F> {
     /// this thread at once (no hand-over), the others spawned for any.
     fn from(&'a self, mut i: usize, s: &Scope<'a>) {
         loop {
+            // Dropped (the flag set) only if the job unwinds.
             let unwinding = SetOnDrop(self.failed);
             (self.job)(i);
             std::mem::forget(unwinding);
@@ -126,15 +127,6 @@ impl<'a, F: Fn(usize) + Sync> Run<'a, F> {
                 None => return,
             }
         }
-    }
-}
-
-/// Sets its flag when dropped: dropped only while a job unwinds.
-struct SetOnDrop<'a>(&'a AtomicBool);
-
-impl Drop for SetOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
     }
 }
 
