@@ -167,7 +167,34 @@ fn flood_diagnostics_are_written_on_the_dem_grid(out: &Path, s: &serde_json::Val
     for png in ["front.png", "gauges.png"] {
         common::assert_png(&out.join("plots").join(png));
     }
-    assert!(f(&s["diagnostics"]["maps"], "flooded_area_m2") > 5e3);
+    // The area ever wet takes in the reservoir; the newly flooded land is
+    // what the flood reached in 1.5 s.
+    let maps = &s["diagnostics"]["maps"];
+    assert!(f(maps, "flooded_area_m2") > 5e3);
+    let newly = f(maps, "newly_flooded_area_m2");
+    assert!(
+        newly > 0.0 && newly < 0.5 * f(maps, "flooded_area_m2"),
+        "{maps}"
+    );
+}
+
+#[test]
+fn a_sea_of_particles_is_neither_the_front_nor_newly_flooded_land() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = valley_variant(dir.path(), "mode: sink", "mode: particles");
+    let out = dir.path().join("out");
+    let s = common::run_case(&case, &out, &["--until", "1", "--set", "output.format=[]"]);
+    assert_eq!(s["status"], "ok");
+    // The sea's water lies at the path's end (over 400 m down); the front
+    // is the flood's, a few metres past the dam after 1 s.
+    let (_, rows) = common::read_csv(&out.join("front.csv"));
+    assert!(rows.len() >= 2, "{rows:?}");
+    assert!(rows.iter().all(|r| r[1] < 50.0), "{rows:?}");
+    assert!(s["diagnostics"]["front"]["reached_path_end_s"].is_null());
+    // The sea is wet from the start: in the area ever wet, not newly flooded.
+    let maps = &s["diagnostics"]["maps"];
+    let newly = f(maps, "newly_flooded_area_m2");
+    assert!(newly < 0.05 * f(maps, "flooded_area_m2"), "{maps}");
 }
 
 fn valley_variant(dir: &Path, from: &str, to: &str) -> std::path::PathBuf {

@@ -230,7 +230,7 @@ fn validate_at(
     let mb = o.f("mass_balance_relative_error");
     let mass_ok = mb.abs() <= MASS_TOL;
     report.push_str(&format!(
-        "## malpasset: the 1959 flood against the field data at {} m ({})\n\n{} fluid + {} boundary particles, {:.0} s of flow in {} steps, {:.0} s wall ({} threads); mass balance {mb:.1e} (<= {MASS_TOL:.0e}: {}); sea sink took {:.1} % of the mass; flooded area {:.2} km^2; front {:.0} m along the {:.0} m path.\n\n",
+        "## malpasset: the 1959 flood against the field data at {} m ({})\n\n{} fluid + {} boundary particles, {:.0} s of flow in {} steps, {:.0} s wall ({} threads); mass balance {mb:.1e} (<= {MASS_TOL:.0e}: {}); sea sink took {:.1} % of the mass; area ever wet {:.2} km^2, newly flooded {:.2} km^2; front {:.0} m along the {:.0} m path.\n\n",
         s["spacing_m"],
         if ctx.quick { "quick: a time-scale check" } else if until.is_some() { "full, CUT SHORT by DAMBREAK_VALIDATE_MALPASSET_UNTIL" } else { "full" },
         s["fluid_particles"],
@@ -242,6 +242,7 @@ fn validate_at(
         mark(mass_ok),
         100.0 * o.f("mass_sink_kg") / o.f("mass_initial_kg"),
         s["diagnostics"]["maps"]["flooded_area_m2"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        s["diagnostics"]["maps"]["newly_flooded_area_m2"].as_f64().unwrap_or(f64::NAN) / 1e6,
         s["diagnostics"]["front"]["final_along_path_m"].as_f64().unwrap_or(f64::NAN),
         s["diagnostics"]["front"]["path_length_m"].as_f64().unwrap_or(f64::NAN),
     ));

@@ -32,6 +32,7 @@ pub fn build(
     cfg.gauge_interval_s = d.gauge_interval_s;
     cfg.snapshot_times_s = d.snapshot_times_s.clone();
     cfg.speed_frames = d.speed_frames;
+    cfg.sea = ground.sea_cells.clone();
     cfg.gauges = d
         .gauges
         .iter()

@@ -38,6 +38,9 @@ pub struct GroundInfo {
     /// A point on the reservoir's side of the dam line (its seed).
     pub upstream_point: Option<(f64, f64)>,
     pub sea_level: Option<f64>,
+    /// The sea's cells on `dem` (row-major), whether the sea is particles
+    /// or a sink.
+    pub sea_cells: Option<Vec<bool>>,
     /// The water of the reservoir and the initial-depth fill, as the
     /// particles stand for it (the sea's is not counted) [m^3].
     pub flood_water_m3: f64,

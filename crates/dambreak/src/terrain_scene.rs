@@ -252,6 +252,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
     }
     let (mut sea_vol, mut sea_mode, mut sea_n, mut sea_area) = (None, None, None, None);
     let mut sink: Option<SeaSink> = None;
+    let mut sea_cells = None;
     if let Some(sea) = &t.sea {
         let region =
             fill::sea_region(&dem, sea.level_m, sea.seed).map_err(|e| format!("scene.sea: {e}"))?;
@@ -268,6 +269,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
             }
         }
         sea_vol = Some(region.volume_m3);
+        sea_cells = Some(region.mask.cells.clone());
         match sea.mode {
             SeaMode::Particles => {
                 let lattice = FillLattice {
@@ -397,6 +399,7 @@ pub fn build(case: &Case, t: &Terrain, case_file: &Path) -> Result<Built, String
                 .map(|r| r.seed)
                 .or_else(|| t.initial_depth.as_ref().and_then(|d| d.seed)),
             sea_level: t.sea.as_ref().map(|s| s.level_m),
+            sea_cells,
             flood_water_m3: res_pvol.unwrap_or(0.0) + depth_pvol.unwrap_or(0.0),
             dem,
         }),

@@ -9,6 +9,12 @@
 //! whole spacing. The speed of a cell is the volume-weighted mean speed of
 //! the water over it. Only touched cells are visited: the cost is
 //! proportional to the particles, not to the DEM.
+//!
+//! Two areas: the area ever wet, and the *newly flooded* area, the land the
+//! flood reached: cells wet at the first sample (the reservoir, a sea of
+//! particles) and the sea's cells are left out, so the sea as particles or
+//! as a sink gives the same answer (but for the coast's fringe, a spread
+//! radius wide, that a sea of particles wets from the start).
 
 use crate::FluidSample;
 use crate::map_grid::MapGrid;
@@ -35,6 +41,10 @@ pub struct FloodMaps {
     max_depth: Vec<f32>,
     max_speed: Vec<f32>,
     arrival: Vec<f32>,
+    /// Per cell, whether the first sample found it wet: the water already
+    /// there (a reservoir, a lake, a sea of particles) is not a flood of it.
+    /// Empty until the first sample.
+    wet_at_start: Vec<bool>,
     // The latest sample: valid where `stamp == sample_id`.
     sample_id: u32,
     stamp: Vec<u32>,
@@ -64,6 +74,7 @@ impl FloodMaps {
             max_depth: vec![f32::NAN; n],
             max_speed: vec![f32::NAN; n],
             arrival: vec![f32::NAN; n],
+            wet_at_start: Vec::new(),
             sample_id: 0,
             stamp: vec![0; n],
             depth: vec![0.0; n],
@@ -160,6 +171,9 @@ impl FloodMaps {
                 self.arrival[k] = t;
             }
         }
+        if self.samples == 0 {
+            self.wet_at_start = self.max_depth.iter().map(|d| !d.is_nan()).collect();
+        }
         self.samples += 1;
     }
 
@@ -201,10 +215,18 @@ impl FloodMaps {
         self.samples
     }
 
-    /// Area ever flooded [m^2] and the largest depth and speed anywhere.
+    /// Area ever wet and area newly flooded [m^2], and the largest depth and
+    /// speed anywhere.
     pub fn extent(&self, grid: &MapGrid) -> MapExtent {
         let cell = grid.dem().cell_area();
         let wet = self.max_depth.iter().filter(|v| !v.is_nan()).count();
+        let newly = (0..self.max_depth.len())
+            .filter(|&k| {
+                !self.max_depth[k].is_nan()
+                    && !self.wet_at_start.get(k).copied().unwrap_or(false)
+                    && !grid.is_sea(k)
+            })
+            .count();
         let fold = |v: &[f32]| {
             v.iter()
                 .filter(|x| !x.is_nan())
@@ -214,6 +236,7 @@ impl FloodMaps {
         };
         MapExtent {
             flooded_area_m2: wet as f64 * cell,
+            newly_flooded_area_m2: newly as f64 * cell,
             max_depth_m: fold(&self.max_depth),
             max_speed_m_s: fold(&self.max_speed),
             samples: self.samples,
@@ -224,7 +247,12 @@ impl FloodMaps {
 /// What the maps add to the run's summary.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct MapExtent {
+    /// Every cell the water ever covered, the water of the start (reservoir,
+    /// sea) included.
     pub flooded_area_m2: f64,
+    /// The land the flood reached: cells dry at the first sample and not
+    /// the sea's.
+    pub newly_flooded_area_m2: f64,
     pub max_depth_m: Option<f64>,
     pub max_speed_m_s: Option<f64>,
     pub samples: u64,
@@ -298,6 +326,54 @@ mod tests {
         // the border cells are a little deeper.)
         assert!(e.max_depth_m.unwrap() >= 3.0 - 1e-6);
         assert!(e.flooded_area_m2 >= 20.0 * 20.0);
+    }
+
+    #[test]
+    fn the_water_of_the_start_and_the_sea_are_not_newly_flooded() {
+        // 1 m cells, 30 x 20; the sea is columns 25-29. A particle's water
+        // reaches the cells within 1.5 m: one cell beyond a sheet's edge.
+        let dem = synthetic::plane(30, 20, 1.0, 0.0, 0.0, 0.0);
+        let sea = (0..30 * 20).map(|k| k % 30 >= 25).collect();
+        let grid = MapGrid::new(&dem, 1.0).with_sea(sea);
+        let mut maps = FloodMaps::new(&grid, 1, 0.1);
+        let both = |a: std::ops::Range<usize>, b: std::ops::Range<usize>| {
+            let (mut p, mut v) = sheet(&dem, a, 1, Vector3::zeros());
+            let (p2, v2) = sheet(&dem, b, 1, Vector3::zeros());
+            p.extend(p2);
+            v.extend(v2);
+            (p, v)
+        };
+        let ones = vec![1.0; 30 * 20];
+        // At the start: a reservoir over columns 0-4 (wet 0-5) and a sea of
+        // particles over 25-29 (wet 24-29).
+        let (pos, vel) = both(0..5, 25..30);
+        maps.sample(&grid, &FluidSample::new(0.0, &pos, &vel, &ones, 1.0));
+        let e = maps.extent(&grid);
+        assert_eq!(e.flooded_area_m2, 12.0 * 20.0);
+        assert_eq!(e.newly_flooded_area_m2, 0.0);
+        // The flood reaches column 14 (wet to 15): columns 6-15 are new.
+        let (pos, vel) = both(0..15, 25..30);
+        maps.sample(&grid, &FluidSample::new(1.0, &pos, &vel, &ones, 1.0));
+        let e = maps.extent(&grid);
+        assert_eq!(e.flooded_area_m2, 22.0 * 20.0);
+        assert_eq!(e.newly_flooded_area_m2, 10.0 * 20.0);
+        // Then it runs over everything, the sea included: the land up to
+        // the coast is new (6-23), the sea's cells never are.
+        let (pos, vel) = sheet(&dem, 0..30, 1, Vector3::zeros());
+        maps.sample(&grid, &FluidSample::new(2.0, &pos, &vel, &ones, 1.0));
+        let e = maps.extent(&grid);
+        assert_eq!(e.flooded_area_m2, 30.0 * 20.0);
+        assert_eq!(e.newly_flooded_area_m2, 18.0 * 20.0);
+        // The same flood with the sea as a sink (no water over it at the
+        // start): the same newly flooded area but for the coast's column,
+        // which the sea of particles had wet from the start by spreading
+        // its water a cell inland.
+        let mut sink = FloodMaps::new(&grid, 1, 0.1);
+        for (t, cols) in [(0.0, 0..5), (1.0, 0..15), (2.0, 0..30)] {
+            let (pos, vel) = sheet(&dem, cols, 1, Vector3::zeros());
+            sink.sample(&grid, &FluidSample::new(t, &pos, &vel, &ones, 1.0));
+        }
+        assert_eq!(sink.extent(&grid).newly_flooded_area_m2, 19.0 * 20.0);
     }
 
     #[test]

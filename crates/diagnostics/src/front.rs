@@ -8,6 +8,10 @@
 //! Water still behind the dam line is not the flood: a reservoir arm that
 //! lies beside the path downstream would otherwise count as the front at
 //! t = 0, so particles on the reservoir's side of the dam line are left out.
+//! Nor is the sea (the map grid's sea cells): a sea of particles would put
+//! the front at the path's end from t = 0, so particles over the sea are left
+//! out of the bins, and the water the sea has gained since the first sample
+//! counts as beyond the path's end, as the water a sea sink absorbs does.
 //!
 //! A second front needs no threshold per bin: the *leading-volume* front is
 //! the distance along the path beyond which a given volume of water lies
@@ -86,6 +90,8 @@ pub struct FrontAlongPath {
     interval: f64,
     next: f64,
     dam: Option<DamSide>,
+    /// The water over the sea at the first sample [m^3] (None before it).
+    sea_volume_at_start: Option<f64>,
     pub samples: Vec<FrontSample>,
 }
 
@@ -95,6 +101,8 @@ struct Bins {
     /// The furthest distance along the path in each bin [m].
     furthest: Vec<f64>,
     volume: Vec<f64>,
+    /// The water over the sea's cells, in no bin [m^3].
+    over_sea: f64,
 }
 
 impl FrontAlongPath {
@@ -117,6 +125,7 @@ impl FrontAlongPath {
             interval,
             next: 0.0,
             dam: None,
+            sea_volume_at_start: None,
             samples: Vec::new(),
         }
     }
@@ -162,8 +171,11 @@ impl FrontAlongPath {
             Some((fluid.mass, fluid.rho0)),
             &fluid.offset,
         );
+        let sea_at_start = *self.sea_volume_at_start.get_or_insert(bins.over_sea);
         let along = self.threshold_front(&bins)?;
-        let leading = self.leading_front(&bins, fluid.removed_m3);
+        // What the sea gained, as a sink would have absorbed it.
+        let into_sea = bins.over_sea - sea_at_start;
+        let leading = self.leading_front(&bins, fluid.removed_m3 + into_sea);
         let v = self.vertex_at(along);
         let start = self.vertices[0];
         let horizontal = ((v.0 - start.0).powi(2) + (v.1 - start.1).powi(2)).sqrt();
@@ -235,6 +247,7 @@ impl FrontAlongPath {
             count: vec![0; n],
             furthest: vec![f64::NEG_INFINITY; n],
             volume: vec![0.0; n],
+            over_sea: 0.0,
         };
         for (n, p) in pos.iter().enumerate() {
             let (x, y) = (p.x + offset.x, p.y + offset.y);
@@ -244,6 +257,11 @@ impl FrontAlongPath {
             let Some(k) = grid.index_of(x, y) else {
                 continue;
             };
+            let volume = mass.map_or(0.0, |(m, rho0)| m[n] as f64 / rho0);
+            if grid.is_sea(k) {
+                bins.over_sea += volume;
+                continue;
+            }
             let v = self.nearest[k];
             if v == u32::MAX {
                 continue;
@@ -251,9 +269,7 @@ impl FrontAlongPath {
             let i = v as usize;
             bins.count[i] += 1;
             bins.furthest[i] = bins.furthest[i].max(self.along[i]);
-            if let Some((m, rho0)) = mass {
-                bins.volume[i] += m[n] as f64 / rho0;
-            }
+            bins.volume[i] += volume;
         }
         bins
     }
@@ -432,6 +448,68 @@ mod tests {
             .collect();
         let f = fenced.front(&grid, &flood, &Vector3::zeros()).unwrap();
         assert!((f - 19.0).abs() <= 2.0, "{f}");
+    }
+
+    #[test]
+    fn a_sea_of_particles_is_not_the_front_and_what_it_gains_is_beyond_the_end() {
+        let (dem, grid, path) = setup();
+        let b = dem.bounds();
+        let yc = 0.5 * (b.ymin + b.ymax);
+        // The sea: every cell east of 140 m and north of yc + 10 m; the
+        // path's last 10 m run into it.
+        let cols = dem.cols();
+        let sea: Vec<bool> = (0..grid.len())
+            .map(|k| {
+                let (x, y) = dem.centre(k % cols, k / cols);
+                x > b.xmin + 140.0 && y > yc + 10.0
+            })
+            .collect();
+        let sea_grid = grid.clone().with_sea(sea);
+        // 400 m^3 of sea around the path's end, and a flood three particles
+        // wide down the first 40 m of the path.
+        let mut pos = Vec::new();
+        for i in 0..20 {
+            for j in 0..20 {
+                pos.push(Vector3::new(
+                    b.xmin + 140.5 + i as f64,
+                    yc + 10.5 + j as f64,
+                    0.5,
+                ));
+            }
+        }
+        for i in 0..=40 {
+            for j in [-1.0, 0.0, 1.0] {
+                pos.push(Vector3::new(b.xmin + 50.0 + i as f64, yc - 20.0 + j, 0.5));
+            }
+        }
+        let vel = vec![Vector3::zeros(); pos.len() + 10];
+        let ones = vec![1.0; pos.len() + 10];
+        let n = pos.len();
+        let first = |front: &mut FrontAlongPath, grid: &MapGrid| {
+            let sample = FluidSample::new(0.0, &pos, &vel[..n], &ones[..n], 1.0);
+            front.sample(grid, &sample).unwrap()
+        };
+        // Without the sea marked, the sea's water is the front at t = 0.
+        let mut plain = FrontAlongPath::new(&grid, &path, 2.0, 3, 1.0).with_leading_volume(5.0);
+        let s = first(&mut plain, &grid);
+        assert!(s.along_path_m >= 138.0, "{s:?}");
+        // With it: the flood's own front, and its leading volume just behind.
+        let mut front = FrontAlongPath::new(&sea_grid, &path, 2.0, 3, 1.0).with_leading_volume(5.0);
+        let s = first(&mut front, &sea_grid);
+        assert!((s.along_path_m - 40.0).abs() <= 2.0, "{s:?}");
+        let lead = s.leading_along_path_m.unwrap();
+        assert!(lead > 34.0 && lead < 41.0, "{lead}");
+        // Then 10 m^3 of the flood reaches the sea: the count front stays on
+        // land, the leading volume is beyond the path's end, as a sink's
+        // absorbed water would be.
+        for i in 0..10 {
+            pos.push(Vector3::new(b.xmin + 141.5 + i as f64, yc + 35.5, 0.5));
+        }
+        let s = front
+            .sample(&sea_grid, &FluidSample::new(1.0, &pos, &vel, &ones, 1.0))
+            .unwrap();
+        assert!((s.along_path_m - 40.0).abs() <= 2.0, "{s:?}");
+        assert_eq!(s.leading_along_path_m, Some(front.length()), "{s:?}");
     }
 
     #[test]

@@ -143,6 +143,10 @@ pub struct DiagnosticsConfig {
     pub snapshot_times_s: Vec<f64>,
     /// Write the gridded speed of every frame as a GeoTIFF.
     pub speed_frames: bool,
+    /// The sea's cells, one flag per DEM cell in row-major order (see
+    /// [`MapGrid::with_sea`]): water over them is neither the front nor
+    /// newly flooded land.
+    pub sea: Option<Vec<bool>>,
 }
 
 impl DiagnosticsConfig {
@@ -159,6 +163,7 @@ impl DiagnosticsConfig {
             observations: Vec::new(),
             snapshot_times_s: Vec::new(),
             speed_frames: false,
+            sea: None,
         }
     }
 }
@@ -231,8 +236,11 @@ pub struct Record {
 }
 
 impl Diagnostics {
-    pub fn new(dem: &Dem, cfg: DiagnosticsConfig) -> Self {
-        let grid = MapGrid::new(dem, cfg.spacing);
+    pub fn new(dem: &Dem, mut cfg: DiagnosticsConfig) -> Self {
+        let mut grid = MapGrid::new(dem, cfg.spacing);
+        if let Some(sea) = cfg.sea.take() {
+            grid = grid.with_sea(sea);
+        }
         let maps = FloodMaps::new(&grid, cfg.min_particles, cfg.arrival_depth_m);
         let front = cfg.front.as_ref().map(|f| {
             FrontAlongPath::new(&grid, &f.path, f.bin_m, f.min_particles, f.interval_s)
@@ -248,7 +256,6 @@ impl Diagnostics {
             }
         }
         let gauges = Gauges::new(&grid, points, cfg.arrival_depth_m, cfg.gauge_interval_s);
-        let mut cfg = cfg;
         cfg.snapshot_times_s.sort_by(f64::total_cmp);
         Self {
             cfg,

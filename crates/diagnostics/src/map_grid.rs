@@ -10,6 +10,9 @@ use std::path::Path;
 #[derive(Clone, Debug)]
 pub struct MapGrid {
     dem: Dem,
+    /// Per cell, whether it is the sea's (empty when the scene has none):
+    /// water over the sea is not the flood.
+    sea: Vec<bool>,
     /// Horizontal radius over which a particle's water is spread \[m\].
     pub radius: f64,
     /// How many cells away, in columns and rows, a cell can lie within
@@ -32,9 +35,34 @@ impl MapGrid {
         );
         Self {
             dem: dem.clone(),
+            sea: Vec::new(),
             radius,
             reach,
         }
+    }
+
+    /// Marks the sea's cells, one flag per DEM cell in row-major order (the
+    /// terrain crate's sea fill): the front and the newly flooded area leave
+    /// the water over them out.
+    ///
+    /// # Panics
+    /// If the mask is not one flag per cell (a mask of another grid).
+    pub fn with_sea(mut self, cells: Vec<bool>) -> Self {
+        assert_eq!(
+            cells.len(),
+            self.len(),
+            "the sea mask has {} cells, the map grid {}",
+            cells.len(),
+            self.len()
+        );
+        self.sea = cells;
+        self
+    }
+
+    /// Whether cell `k` is the sea's.
+    #[inline]
+    pub fn is_sea(&self, k: usize) -> bool {
+        self.sea.get(k).copied().unwrap_or(false)
     }
 
     pub fn dem(&self) -> &Dem {

@@ -25,8 +25,9 @@ use std::path::{Path, PathBuf};
 
 pub const MAGIC: &[u8] = b"DAMBREAK-CHECKPOINT\n";
 /// Bumped whenever what a checkpoint holds changes shape (2: the fluid's
-/// velocities, densities and masses stored in f32).
-pub const VERSION: u32 = 2;
+/// velocities, densities and masses stored in f32; 3: the flood maps' cells
+/// wet at the start and the front's water over the sea at the start).
+pub const VERSION: u32 = 3;
 /// Checkpoints kept: the newest and the one before (in case the newest is damaged).
 pub const KEEP: usize = 2;
 /// Length and CRC after the payload.
